@@ -122,49 +122,64 @@ def shape_derivatives(X, h, W, d1, d2, d3, d4, order=4):
     """x_s .. x_ssss of a known shape at every node (one-sided next to the ends).
 
     ``order = 2`` computes only x_s and x_ss (all a thread without bending needs).
+    The interior stencils run over the flattened (C-ordered) arrays, where node
+    i +- 1 is entry k +- d, through views shifted so that every index is the loop
+    variable itself: an index like ``k - d`` or even ``k + d`` makes numba test for
+    Python's negative wrap-around, which keeps the loop scalar (3x slower here).
     """
     N, d = X.shape
-    h2 = h * h
-    h3 = h2 * h
-    h4 = h3 * h
-    for i in range(N):
-        if 2 <= i <= N - 3:
-            for a in range(d):
-                xm1, x0, xp1 = X[i - 1, a], X[i, a], X[i + 1, a]
-                d1[i, a] = (xp1 - xm1) / (2.0 * h)
-                d2[i, a] = (xp1 - 2.0 * x0 + xm1) / h2
-                if order > 2:
-                    xm2, xp2 = X[i - 2, a], X[i + 2, a]
-                    d3[i, a] = (xp2 - 2.0 * xp1 + 2.0 * xm1 - xm2) / (2.0 * h3)
-                    d4[i, a] = (xp2 - 4.0 * xp1 + 6.0 * x0 - 4.0 * xm1 + xm2) / h4
+    n = (N - 4) * d        # entry j of a view starting at 2d is interior node j // d + 2
+    x = X.reshape(-1)
+    xm2 = x
+    xm1 = x[d:]
+    x0 = x[2 * d:]
+    xp1 = x[3 * d:]
+    xp2 = x[4 * d:]
+    f1 = d1.reshape(-1)[2 * d:]
+    f2 = d2.reshape(-1)[2 * d:]
+    f3 = d3.reshape(-1)[2 * d:]
+    f4 = d4.reshape(-1)[2 * d:]
+    i2h = 0.5 / h
+    ih2 = 1.0 / (h * h)
+    i2h3 = 0.5 / (h * h * h)
+    ih4 = 1.0 / (h * h * h * h)
+    for j in range(n):
+        f1[j] = (xp1[j] - xm1[j]) * i2h
+        f2[j] = (xp1[j] - 2.0 * x0[j] + xm1[j]) * ih2
+    if order > 2:
+        for j in range(n):
+            f3[j] = (xp2[j] - 2.0 * xp1[j] + 2.0 * xm1[j] - xm2[j]) * i2h3
+            f4[j] = (xp2[j] - 4.0 * xp1[j] + 6.0 * x0[j] - 4.0 * xm1[j] + xm2[j]) * ih4
+    for i in (0, 1, N - 2, N - 1):
+        if i < 2:
+            p = i
+            sgn = 1.0
         else:
-            if i < 2:
-                p = i
-                sgn = 1.0
-            else:
-                p = N - 1 - i
-                sgn = -1.0
-            for a in range(d):
-                acc1 = 0.0
-                acc2 = 0.0
-                acc3 = 0.0
-                acc4 = 0.0
-                for j in range(6):
-                    xj = X[j, a] if i < 2 else X[N - 1 - j, a]
-                    acc1 += W[p, 1, j] * xj
-                    acc2 += W[p, 2, j] * xj
-                    acc3 += W[p, 3, j] * xj
-                    acc4 += W[p, 4, j] * xj
-                d1[i, a] = sgn * acc1 / h
-                d2[i, a] = acc2 / h2
-                d3[i, a] = sgn * acc3 / h3
-                d4[i, a] = acc4 / h4
+            p = N - 1 - i
+            sgn = -1.0
+        for a in range(d):
+            acc1 = 0.0
+            acc2 = 0.0
+            acc3 = 0.0
+            acc4 = 0.0
+            for j in range(6):
+                xj = X[j, a] if i < 2 else X[N - 1 - j, a]
+                acc1 += W[p, 1, j] * xj
+                acc2 += W[p, 2, j] * xj
+                acc3 += W[p, 3, j] * xj
+                acc4 += W[p, 4, j] * xj
+            d1[i, a] = sgn * acc1 * (2.0 * i2h)
+            d2[i, a] = acc2 * ih2
+            d3[i, a] = sgn * acc3 * (2.0 * i2h3)
+            d4[i, a] = acc4 * ih4
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def bdf_history(x, xp, dt, first):
-    """The known part of the BDF derivative: x^n/dt (BDF1) or (2x^n - x^(n-1)/2)/dt (BDF2)."""
-    return x / dt if first else (2.0 * x - 0.5 * xp) / dt
+def bdf_history(x, xp, idt, first):
+    """The known part of the BDF derivative: x^n/dt (BDF1) or (2x^n - x^(n-1)/2)/dt (BDF2).
+
+    ``idt`` is 1/dt (a multiplication per entry instead of a division)."""
+    return x * idt if first else (2.0 * x - 0.5 * xp) * idt
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -176,14 +191,43 @@ def row_norm(A, i, d):
     return math.sqrt(acc)
 
 
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+def _nonfinite_sum(x):
+    acc = 0.0
+    for k in range(x.shape[0]):
+        acc += x[k] * 0.0
+    return acc
+
+
 @njit(cache=True, error_model="numpy")
 def first_nonfinite(X):
     """Index of the first node with a non-finite coordinate, or -1."""
+    # x * 0 is 0 for every finite x and NaN otherwise: a branch-free sum finds out
+    # whether to search (reassociating it cannot hide a NaN)
+    if _nonfinite_sum(X.reshape(-1)) == 0.0:
+        return -1
     for i in range(X.shape[0]):
         for a in range(X.shape[1]):
             if not math.isfinite(X[i, a]):
                 return i
     return -1
+
+
+@njit(cache=True, error_model="numpy")
+def segment_extremes(X):
+    """Smallest and largest squared segment length |x_(i+1) - x_i|^2 of a polyline."""
+    N, d = X.shape
+    nxt = X[1:]
+    smax = 0.0
+    smin = math.inf
+    for i in range(N - 1):
+        acc = 0.0
+        for a in range(d):
+            dx = nxt[i, a] - X[i, a]
+            acc += dx * dx
+        smax = max(smax, acc)
+        smin = min(smin, acc)
+    return smin, smax
 
 
 @njit(cache=True, error_model="numpy")
@@ -259,18 +303,105 @@ def tension_profile(tri_rhs, Tt, Th, h, T, Ts):
     N = T.shape[0]
     T[0] = Tt
     T[N - 1] = Th
-    for i in range(1, N - 1):
-        k = i - 1
-        T[i] = tri_rhs[k, 0] + Tt * tri_rhs[k, 1] + Th * tri_rhs[k, 2]
-    for i in range(1, N - 1):
-        Ts[i] = (T[i + 1] - T[i - 1]) / (2.0 * h)
+    Tin = T[1:]
+    for k in range(N - 2):
+        Tin[k] = tri_rhs[k, 0] + Tt * tri_rhs[k, 1] + Th * tri_rhs[k, 2]
+    i2h = 0.5 / h
+    Tp = T[2:]
+    Tsin = Ts[1:]
+    for k in range(N - 2):
+        Tsin[k] = (Tp[k] - T[k]) * i2h
     Ts[0] = (-3.0 * T[0] + 4.0 * T[1] - T[2]) / (2.0 * h)
     Ts[N - 1] = (3.0 * T[N - 1] - 4.0 * T[N - 2] + T[N - 3]) / (2.0 * h)
 
 
-@njit(cache=True, error_model="numpy")
-def _add(ab, kv, i, j, v):
-    ab[j, kv + i - j] += v
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def interior_bending_blocks(Xs, d1, T, Ts, wvel, blk, brhs, c0, ke, E, delta, h):
+    """The five blocks of every interior row (nodes 2 .. N-3) of the bending solve.
+
+    Row i: ``c0 x_i - k2 x_ss - k1 x_s + (E/eta) M_i x_ssss`` with frozen
+    coefficients, ``k2 = (1+2d) T/eta`` where the tension pulls (the compressive part
+    goes to the right-hand side, explicit), ``k1 = 2 T_s/eta + w`` (tension gradient
+    and label advection), ``M = (1+2d) I + (1-2d) s s``.  Shifted views keep every
+    index the loop variable (see shape_derivatives); 2 x 2 and 3 x 3 written out.
+    """
+    N, d = Xs.shape
+    ih2 = 1.0 / (h * h)
+    i2h = 0.5 / h
+    q = E * ke * ih2 * ih2
+    iso = 1.0 + 2.0 * delta
+    anis = 1.0 - 2.0 * delta
+    qiso = q * iso
+    xm = Xs[1:]
+    x0 = Xs[2:]
+    xp = Xs[3:]
+    s1 = d1[2:]
+    Ti = T[2:]
+    Tsi = Ts[2:]
+    wv = wvel[2:]
+    B = blk[2:]
+    r = brhs[2:]
+    for k in range(N - 4):
+        k2full = iso * Ti[k] * ke
+        k2 = max(k2full, 0.0)
+        k2c = k2full - k2
+        if k2c != 0.0:
+            for a in range(d):
+                r[k, a] += k2c * (xp[k, a] - 2.0 * x0[k, a] + xm[k, a]) * ih2
+        k1 = 2.0 * Tsi[k] * ke + wv[k]
+        lo = -k2 * ih2 + k1 * i2h
+        dg = c0 + 2.0 * k2 * ih2
+        up = -k2 * ih2 - k1 * i2h
+        if d == 2:
+            s0 = s1[k, 0]
+            t1 = s1[k, 1]
+            qa = q * anis / (s0 * s0 + t1 * t1)
+            m00 = qiso + qa * s0 * s0
+            m01 = qa * s0 * t1
+            m11 = qiso + qa * t1 * t1
+            B[k, 0, 0, 0] = m00
+            B[k, 0, 0, 1] = m01
+            B[k, 0, 1, 0] = m01
+            B[k, 0, 1, 1] = m11
+            B[k, 1, 0, 0] = lo - 4.0 * m00
+            B[k, 1, 0, 1] = -4.0 * m01
+            B[k, 1, 1, 0] = -4.0 * m01
+            B[k, 1, 1, 1] = lo - 4.0 * m11
+            B[k, 2, 0, 0] = dg + 6.0 * m00
+            B[k, 2, 0, 1] = 6.0 * m01
+            B[k, 2, 1, 0] = 6.0 * m01
+            B[k, 2, 1, 1] = dg + 6.0 * m11
+            B[k, 3, 0, 0] = up - 4.0 * m00
+            B[k, 3, 0, 1] = -4.0 * m01
+            B[k, 3, 1, 0] = -4.0 * m01
+            B[k, 3, 1, 1] = up - 4.0 * m11
+            B[k, 4, 0, 0] = m00
+            B[k, 4, 0, 1] = m01
+            B[k, 4, 1, 0] = m01
+            B[k, 4, 1, 1] = m11
+        else:
+            sx = s1[k, 0]
+            sy = s1[k, 1]
+            sz = s1[k, 2]
+            qa = q * anis / (sx * sx + sy * sy + sz * sz)
+            mxx = qiso + qa * sx * sx
+            myy = qiso + qa * sy * sy
+            mzz = qiso + qa * sz * sz
+            mxy = qa * sx * sy
+            mxz = qa * sx * sz
+            myz = qa * sy * sz
+            for t in range(5):
+                c4 = 1.0 if (t == 0 or t == 4) else (6.0 if t == 2 else -4.0)
+                cm = lo if t == 1 else (dg if t == 2 else (up if t == 3 else 0.0))
+                B[k, t, 0, 0] = cm + c4 * mxx
+                B[k, t, 0, 1] = c4 * mxy
+                B[k, t, 0, 2] = c4 * mxz
+                B[k, t, 1, 0] = c4 * mxy
+                B[k, t, 1, 1] = cm + c4 * myy
+                B[k, t, 1, 2] = c4 * myz
+                B[k, t, 2, 0] = c4 * mxz
+                B[k, t, 2, 1] = c4 * myz
+                B[k, t, 2, 2] = cm + c4 * mzz
 
 
 @njit(cache=True, error_model="numpy")
@@ -312,16 +443,17 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
     if near:
         first = True
     # ---- 1. extrapolation
+    xf = X.reshape(-1)
+    xpf = Xp.reshape(-1)
+    xsf = Xs.reshape(-1)
     if first:
         c0 = 1.0 / dt
-        for i in range(N):
-            for a in range(d):
-                Xs[i, a] = X[i, a]
+        for k in range(N * d):
+            xsf[k] = xf[k]
     else:
         c0 = 1.5 / dt
-        for i in range(N):
-            for a in range(d):
-                Xs[i, a] = 2.0 * X[i, a] - Xp[i, a]
+        for k in range(N * d):
+            xsf[k] = 2.0 * xf[k] - xpf[k]
     # the extrapolated length matches the extrapolated shape, so it is linear in l
     # (it may pass Lmax by a hair in the last step) ...
     if first:
@@ -362,6 +494,7 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
     # tension (and the flow) on the predicted shape at t^(n+1), so that tension and
     # the implicit bending act on the same shape
     npass = 2 if par[P_CORRECTOR] > 0.0 else 1
+    bend = E > 0.0
     for corr in range(npass):
         if corr > 0:
             for i in range(N):
@@ -379,41 +512,52 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
         gam = par[P_GAMMA] / par[P_DT_RUN]
         n_in = N - 2
         off = 2.0 / (h * h)
-        for i in range(1, N - 1):
-            k = i - 1
+        ihh = 1.0 / (h * h)
+        bend7 = E * (7.0 + 2.0 * delta)
+        bend6 = E * 6.0
+        iso = 1.0 + 2.0 * delta
+        # interior node i = k + 1; shifted views keep every index the loop variable
+        # (see shape_derivatives)
+        xsm = Xs
+        xs0 = Xs[1:]
+        xsp = Xs[2:]
+        s1 = d1[1:]
+        s2 = d2[1:]
+        s3 = d3[1:]
+        s4 = d4[1:]
+        jac = J3[1:]
+        for k in range(n_in):
             xs_us = 0.0
+            seg2 = 0.0
+            curv2 = 0.0
+            c24 = 0.0
+            c33 = 0.0
             for a in range(d):
                 acc = 0.0
                 for b in range(d):
-                    acc += J3[i, a, b] * d1[i, b]
-                xs_us += d1[i, a] * acc
-            # penalty on the squared lengths of the two segments at node i: zero for an
-            # exactly inextensible polyline, whatever its curvature
-            seg2 = 0.0
-            for a in range(d):
-                dp = Xs[i + 1, a] - Xs[i, a]
-                dm = Xs[i, a] - Xs[i - 1, a]
+                    acc += jac[k, a, b] * s1[k, b]
+                xs_us += s1[k, a] * acc
+                # penalty on the squared lengths of the two segments at node i: zero
+                # for an exactly inextensible polyline, whatever its curvature
+                dp = xsp[k, a] - xs0[k, a]
+                dm = xs0[k, a] - xsm[k, a]
                 seg2 += dp * dp + dm * dm
-            rhs = -eta * xs_us + eta * gam * (1.0 - 0.5 * seg2 / (h * h))
-            curv2 = 0.0
-            for a in range(d):
-                curv2 += d2[i, a] * d2[i, a]
-            if E > 0.0:
-                c24 = 0.0
-                c33 = 0.0
-                for a in range(d):
-                    c24 += d2[i, a] * d4[i, a]
-                    c33 += d3[i, a] * d3[i, a]
-                rhs -= E * ((7.0 + 2.0 * delta) * c24 + 6.0 * c33)
+                curv2 += s2[k, a] * s2[k, a]
+                if bend:
+                    c24 += s2[k, a] * s4[k, a]
+                    c33 += s3[k, a] * s3[k, a]
+            rhs = -eta * xs_us + eta * gam * (1.0 - 0.5 * seg2 * ihh)
+            if bend:
+                rhs -= bend7 * c24 + bend6 * c33
             tri_l[k] = off
             tri_u[k] = off
-            tri_d[k] = -2.0 * off - (1.0 + 2.0 * delta) * curv2
+            tri_d[k] = -2.0 * off - iso * curv2
             tri_rhs[k, 0] = rhs
             tri_rhs[k, 1] = 0.0
             tri_rhs[k, 2] = 0.0
         tri_rhs[0, 1] -= off          # response to T_tail = 1
         tri_rhs[n_in - 1, 2] -= off   # response to T_head = 1
-        tridiagonal_solve(tri_l[:n_in], tri_d[:n_in], tri_u[:n_in], tri_rhs[:n_in, :3], tri_c)
+        tridiagonal_solve(tri_l[:n_in], tri_d[:n_in], tri_u[:n_in], tri_rhs[:n_in], tri_c)
         # T_s at the ends, affine in the end tensions (one-sided, second order)
         a_t = (4.0 * tri_rhs[0, 0] - tri_rhs[1, 0]) / (2.0 * h)
         b_tt = (-3.0 + 4.0 * tri_rhs[0, 1] - tri_rhs[1, 1]) / (2.0 * h)
@@ -586,12 +730,17 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
         h2 = h * h
         h3 = h2 * h
         h4 = h3 * h
-        bend = E > 0.0
         # right-hand side: BDF history + explicit flow (+ tension pull on a sphere)
-        for i in range(N):
-            for a in range(d):
-                hist = bdf_history(X[i, a], Xp[i, a], dt, first)
-                brhs[i, a] = hist + u3[i, a]
+        idt = 1.0 / dt
+        brf = brhs.reshape(-1)
+        if d == 3:
+            u3f = u3.reshape(-1)
+            for k in range(N * 3):
+                brf[k] = bdf_history(xf[k], xpf[k], idt, first) + u3f[k]
+        else:
+            for i in range(N):
+                for a in range(d):
+                    brhs[i, a] = bdf_history(X[i, a], Xp[i, a], idt, first) + u3[i, a]
         for e in range(2):
             ce = eff0 if e == 0 else eff1
             node = 0 if e == 0 else N - 1
@@ -612,7 +761,11 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
                         for b in range(d):
                             blk[i, t, a, b] = 0.0
         ke = 1.0 / eta
+        if bend:
+            interior_bending_blocks(Xs, d1, T, Ts, wvel, blk, brhs, c0, ke, E, delta, h)
         for i in range(N):
+            if bend and 2 <= i <= N - 3:
+                continue   # assigned above
             is_pde = True
             if i == 0 and eff0 != END_FREE:
                 is_pde = False
@@ -639,64 +792,6 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
                 for a in range(d):
                     brhs[i, a] += k2c * (Xs[i + 1, a] - 2.0 * Xs[i, a] + Xs[i - 1, a]) / (h * h)
             k1 = 2.0 * Ts[i] * ke + wvel[i]
-            if bend and d == 2 and 2 <= i <= N - 3:
-                # planar interior node: the five 2x2 blocks written out (hot loop)
-                lo = -k2 / h2 + k1 / (2.0 * h)
-                dg = c0 + 2.0 * k2 / h2
-                up = -k2 / h2 - k1 / (2.0 * h)
-                s0 = d1[i, 0]
-                s1 = d1[i, 1]
-                inv_n2 = 1.0 / (s0 * s0 + s1 * s1)
-                q = E * ke / h4
-                ani = (1.0 - 2.0 * delta) * inv_n2
-                iso = 1.0 + 2.0 * delta
-                m00 = q * (iso + ani * s0 * s0)
-                m01 = q * (ani * s0 * s1)
-                m11 = q * (iso + ani * s1 * s1)
-                blk[i, 0, 0, 0] = m00
-                blk[i, 0, 0, 1] = m01
-                blk[i, 0, 1, 0] = m01
-                blk[i, 0, 1, 1] = m11
-                blk[i, 1, 0, 0] = lo - 4.0 * m00
-                blk[i, 1, 0, 1] = -4.0 * m01
-                blk[i, 1, 1, 0] = -4.0 * m01
-                blk[i, 1, 1, 1] = lo - 4.0 * m11
-                blk[i, 2, 0, 0] = dg + 6.0 * m00
-                blk[i, 2, 0, 1] = 6.0 * m01
-                blk[i, 2, 1, 0] = 6.0 * m01
-                blk[i, 2, 1, 1] = dg + 6.0 * m11
-                blk[i, 3, 0, 0] = up - 4.0 * m00
-                blk[i, 3, 0, 1] = -4.0 * m01
-                blk[i, 3, 1, 0] = -4.0 * m01
-                blk[i, 3, 1, 1] = up - 4.0 * m11
-                blk[i, 4, 0, 0] = m00
-                blk[i, 4, 0, 1] = m01
-                blk[i, 4, 1, 0] = m01
-                blk[i, 4, 1, 1] = m11
-                continue
-            if bend and d == 3 and 2 <= i <= N - 3:
-                # 3-D interior node: constant-size loops the compiler unrolls
-                lo = -k2 / h2 + k1 / (2.0 * h)
-                dg = c0 + 2.0 * k2 / h2
-                up = -k2 / h2 - k1 / (2.0 * h)
-                nrm2 = d1[i, 0] * d1[i, 0] + d1[i, 1] * d1[i, 1] + d1[i, 2] * d1[i, 2]
-                q = E * ke / h4
-                ani = (1.0 - 2.0 * delta) / nrm2
-                iso = 1.0 + 2.0 * delta
-                for a in range(3):
-                    for b in range(3):
-                        m = q * ani * d1[i, a] * d1[i, b]
-                        if a == b:
-                            m += q * iso
-                        blk[i, 0, a, b] = m
-                        blk[i, 1, a, b] = -4.0 * m
-                        blk[i, 2, a, b] = 6.0 * m
-                        blk[i, 3, a, b] = -4.0 * m
-                        blk[i, 4, a, b] = m
-                    blk[i, 1, a, a] += lo
-                    blk[i, 2, a, a] += dg
-                    blk[i, 3, a, a] += up
-                continue
             # scalar stencils on offsets -2..2 (index 0..4): cm1 for c0 - k2 D2 - k1 D1,
             # c4 for D4; then ghost nodes from the end conditions are substituted
             for t in range(5):
@@ -818,9 +913,9 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
                     Xnew[i, a] = brhs[i, a]
         else:
             for i in range(N):
-                for a in range(d):
-                    tri_rhs[i, a] = brhs[i, a]
-            tridiagonal_solve(tri_l[:N], tri_d[:N], tri_u[:N], tri_rhs[:N, :d], tri_c)
+                for a in range(3):
+                    tri_rhs[i, a] = brhs[i, a] if a < d else 0.0
+            tridiagonal_solve(tri_l[:N], tri_d[:N], tri_u[:N], tri_rhs[:N], tri_c)
             for i in range(N):
                 for a in range(d):
                     Xnew[i, a] = tri_rhs[i, a]
@@ -836,17 +931,8 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
     # visible.  Minimal-norm correction, pinned nodes held, Newton on
     # C_i = |e_i|^2/h^2 - 1 with the tridiagonal grad C grad C^T.
     tol = par[P_PROJTOL]
-    hh0 = h * h
-    smax = 0.0
-    smin = math.inf
-    for i in range(N - 1):
-        acc = 0.0
-        for a in range(d):
-            dx = Xnew[i + 1, a] - Xnew[i, a]
-            acc += dx * dx
-        smax = max(smax, acc / hh0)
-        smin = min(smin, acc / hh0)
-    defect = max(math.sqrt(smax) - 1.0, 1.0 - math.sqrt(smin))
+    smin, smax = segment_extremes(Xnew)
+    defect = max(math.sqrt(smax) / h - 1.0, 1.0 - math.sqrt(smin) / h)
     diag[D_DEFECT] = max(diag[D_DEFECT], defect)
     if defect > MAX_DEFECT:
         # the linearised step moved the shape too far to be trusted
@@ -880,10 +966,11 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
                 tri_d[i] = 4.0 * ee / (hh * hh) * (wi + wj)
                 tri_u[i] = -4.0 * en / (hh * hh) * wj if i + 2 <= N - 1 else 0.0
                 tri_rhs[i, 0] = -tri_c[i]
+                tri_rhs[i, 1] = 0.0
+                tri_rhs[i, 2] = 0.0
             for i in range(N - 1):
                 tri_l[i] = tri_u[i - 1] if i > 0 else 0.0
-            tridiagonal_solve(tri_l[:N - 1], tri_d[:N - 1], tri_u[:N - 1], tri_rhs[:N - 1, :1],
-                              tri_c)
+            tridiagonal_solve(tri_l[:N - 1], tri_d[:N - 1], tri_u[:N - 1], tri_rhs[:N - 1], tri_c)
             # dX_j = w_j (mu_{j-1} 2 e_{j-1} - mu_j 2 e_j) / h^2, with the old e
             for a in range(d):
                 prev = 0.0
@@ -912,12 +999,12 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
             code[e] = END_FREE  # SPEC: a depleted skein's end becomes free
         elif depl[e] == 2:
             diag[D_CLAMPS] += 1.0
-    for i in range(N):
-        for a in range(d):
-            hist = bdf_history(X[i, a], Xp[i, a], dt, first)
-            Xdot[i, a] = c0 * Xnew[i, a] - hist
-            Xp[i, a] = X[i, a]
-            X[i, a] = Xnew[i, a]
+    xnf = Xnew.reshape(-1)
+    xdf = Xdot.reshape(-1)
+    for k in range(N * d):
+        xdf[k] = c0 * xnf[k] - bdf_history(xf[k], xpf[k], idt, first)
+        xpf[k] = xf[k]
+        xf[k] = xnf[k]
     half = 0.5 * par[P_LMAX]
     if L_old < half <= L_new and not math.isfinite(diag[D_T50]):
         diag[D_T50] = t_old + dt * (half - L_old) / (L_new - L_old)
@@ -926,15 +1013,7 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
     sc[S_FIRST] = 1.0 if status == ST_DEPLETED else 0.0
     # length error of the committed shape
     hn = L_new / (N - 1)
-    smax = 0.0
-    smin = math.inf
-    for i in range(N - 1):
-        acc = 0.0
-        for a in range(d):
-            dx = X[i + 1, a] - X[i, a]
-            acc += dx * dx
-        smax = max(smax, acc)
-        smin = min(smin, acc)
+    smin, smax = segment_extremes(X)
     err = max(math.sqrt(smax) / hn - 1.0, 1.0 - math.sqrt(smin) / hn)
     diag[D_LENERR] = err
     for i in range(N):
