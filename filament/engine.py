@@ -161,7 +161,9 @@ class Filament:
             T=np.zeros(N), Ts=np.zeros(N), tri_l=np.zeros(N), tri_d=np.zeros(N),
             tri_u=np.zeros(N), tri_rhs=np.zeros((N, 3)), tri_c=np.zeros(N), wvel=np.zeros(N),
             blk=np.zeros((N if th.bending_modulus > 0 else 1, 5, d, d)),
-            binv=np.zeros((N if th.bending_modulus > 0 else 1, d, d)), bL=np.zeros((d, d)),
+            binv=np.zeros((N if th.bending_modulus > 0 else 1, d, d)),
+            bcoef=np.zeros((N if th.bending_modulus > 0 and d == 3 else 1, 9)),
+            bupper=np.zeros((N if th.bending_modulus > 0 and d == 3 else 1, d, d)),
             brhs=np.zeros((N, d)), Tend=np.zeros(2), Vend=np.zeros(2), Rend=np.zeros(2),
             scratch=np.zeros(48), kinds=np.zeros(4, np.int64),
             T_out=np.zeros(N), end_out=np.zeros(4),
@@ -178,7 +180,7 @@ class Filament:
                 self._sphere_d3, self.sigma,
                 w["Xs"], w["Xnew"], w["Xdot"], w["d1"], w["d2"], w["d3"], w["d4"], w["pts3"],
                 w["u3"], w["J3"], w["T"], w["Ts"], w["tri_l"], w["tri_d"], w["tri_u"],
-                w["tri_rhs"], w["tri_c"], w["wvel"], w["blk"], w["binv"], w["bL"], w["brhs"],
+                w["tri_rhs"], w["tri_c"], w["wvel"], w["blk"], w["binv"], w["bcoef"], w["bupper"], w["brhs"],
                 w["Tend"], w["Vend"], w["Rend"], w["scratch"], w["kinds"], w["T_out"], w["end_out"])
 
     def advance(self, steps: int) -> str:

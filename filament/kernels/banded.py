@@ -252,3 +252,122 @@ def block_penta_solve2(B, rhs, n, inv):
             v1 -= B[i, 4, 1, 0] * x0 + B[i, 4, 1, 1] * x1
         rhs[i, 0] = inv[i, 0, 0] * v0 + inv[i, 0, 1] * v1
         rhs[i, 1] = inv[i, 1, 0] * v0 + inv[i, 1, 1] * v1
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+def _sub33(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2], a[3] - b[3], a[4] - b[4],
+            a[5] - b[5], a[6] - b[6], a[7] - b[7], a[8] - b[8])
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+def _ld33(A, i):
+    return (A[i, 0, 0], A[i, 0, 1], A[i, 0, 2], A[i, 1, 0], A[i, 1, 1], A[i, 1, 2],
+            A[i, 2, 0], A[i, 2, 1], A[i, 2, 2])
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+def _mv3(a, x0, x1, x2):
+    return (a[0] * x0 + a[1] * x1 + a[2] * x2,
+            a[3] * x0 + a[4] * x1 + a[5] * x2,
+            a[6] * x0 + a[7] * x1 + a[8] * x2)
+
+
+#: rows of the bending system that are stored as blocks (the rest as coefficients)
+EDGE_ROWS = 3
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+def bending_block(blk, coef, j, t, n):
+    """Block (j, j + t - 2) of the 3-D bending system.
+
+    Rows within EDGE_ROWS of an end are stored in ``blk`` (the end conditions and
+    their condensation change them); an interior row is ``cm_t I + c4_t M_j`` with
+    ``(cm_1, cm_2, cm_3) = coef[j, 0:3]`` (the second-order stencil), ``c4`` the
+    x_ssss stencil (1, -4, 6, -4, 1) and the symmetric ``M_j`` in ``coef[j, 3:9]``
+    (xx, yy, zz, xy, xz, yz).
+    """
+    if j < EDGE_ROWS or j >= n - EDGE_ROWS:
+        return _ld3(blk, j, t)
+    c4 = 1.0 if (t == 0 or t == 4) else (6.0 if t == 2 else -4.0)
+    cm = coef[j, t - 1] if (t >= 1 and t <= 3) else 0.0
+    mxy = c4 * coef[j, 6]
+    mxz = c4 * coef[j, 7]
+    myz = c4 * coef[j, 8]
+    return (cm + c4 * coef[j, 3], mxy, mxz,
+            mxy, cm + c4 * coef[j, 4], myz,
+            mxz, myz, cm + c4 * coef[j, 5])
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def bending_solve3(blk, coef, rhs, n, inv, upper):
+    """Solve the 3-D bending system in place (block LU without pivoting).
+
+    The same elimination as :func:`block_penta_solve3`, but the interior blocks are
+    formed on the fly from nine coefficients per row (:func:`bending_block`) instead
+    of being stored (45 numbers per row), and the two rows below the pivot that the
+    elimination modifies are carried in registers.  ``inv`` (n, 3, 3) and ``upper``
+    (n, 3, 3) are scratch: the inverted pivots and the modified first upper blocks,
+    kept for the back substitution.
+    """
+    zero = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    diag = bending_block(blk, coef, 0, 2, n)
+    up1 = bending_block(blk, coef, 0, 3, n)
+    next_lo = bending_block(blk, coef, 1, 1, n)      # row i+1, column i
+    next_diag = bending_block(blk, coef, 1, 2, n)    # row i+1, column i+1
+    for i in range(n):
+        w = _inv3(diag)
+        for c in range(9):
+            inv[i, c // 3, c % 3] = w[c]
+            upper[i, c // 3, c % 3] = up1[c]
+        u1 = up1
+        u2 = bending_block(blk, coef, i, 4, n) if i + 2 < n else zero
+        r0 = rhs[i, 0]
+        r1 = rhs[i, 1]
+        r2 = rhs[i, 2]
+        if i + 1 < n:
+            l = _mm3(next_lo, w)
+            diag = _sub33(next_diag, _mm3(l, u1))
+            up1 = _sub33(bending_block(blk, coef, i + 1, 3, n), _mm3(l, u2)) if i + 2 < n else zero
+            y = _mv3(l, r0, r1, r2)
+            rhs[i + 1, 0] -= y[0]
+            rhs[i + 1, 1] -= y[1]
+            rhs[i + 1, 2] -= y[2]
+        if i + 2 < n:
+            l = _mm3(bending_block(blk, coef, i + 2, 0, n), w)
+            next_lo = _sub33(bending_block(blk, coef, i + 2, 1, n), _mm3(l, u1))
+            next_diag = _sub33(bending_block(blk, coef, i + 2, 2, n), _mm3(l, u2))
+            y = _mv3(l, r0, r1, r2)
+            rhs[i + 2, 0] -= y[0]
+            rhs[i + 2, 1] -= y[1]
+            rhs[i + 2, 2] -= y[2]
+    x0 = 0.0
+    x1 = 0.0
+    x2 = 0.0   # x_(i+1)
+    y0 = 0.0
+    y1 = 0.0
+    y2 = 0.0   # x_(i+2)
+    for i in range(n - 1, -1, -1):
+        v0 = rhs[i, 0]
+        v1 = rhs[i, 1]
+        v2 = rhs[i, 2]
+        if i + 1 < n:
+            u = _mv3(_ld33(upper, i), x0, x1, x2)
+            v0 -= u[0]
+            v1 -= u[1]
+            v2 -= u[2]
+        if i + 2 < n:
+            u = _mv3(bending_block(blk, coef, i, 4, n), y0, y1, y2)
+            v0 -= u[0]
+            v1 -= u[1]
+            v2 -= u[2]
+        y0 = x0
+        y1 = x1
+        y2 = x2
+        x = _mv3(_ld33(inv, i), v0, v1, v2)
+        x0 = x[0]
+        x1 = x[1]
+        x2 = x[2]
+        rhs[i, 0] = x0
+        rhs[i, 1] = x1
+        rhs[i, 2] = x2

@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit
 
 from ..reduced.peel import peel_speed_scalar
-from .banded import block_penta_solve2, block_penta_solve3, tridiagonal_solve
+from .banded import EDGE_ROWS, bending_solve3, block_penta_solve2, tridiagonal_solve
 from .flow import evaluate_flow
 
 END_FREE = 0
@@ -297,6 +297,90 @@ def solve_end_tensions(kind, A, K, Vtarget, alpha, m, Tguess, Tend, Vend):
     return it
 
 
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def tension_rows(Xs, d1, d2, d3, d4, J3, tri_l, tri_d, tri_u, tri_rhs, eta, gam, E, delta, h):
+    """Rows 1 .. N-2 of the line-tension equation (SPEC section 1, step 2).
+
+    ``2 T_ss - (1+2d)|x_ss|^2 T = -eta x_s.(grad u) x_s - E((7+2d) x_ss.x_ssss
+    + 6 |x_sss|^2) + eta gamma (1 - |segments|^2 / h^2)`` in the unknowns T_1 ..
+    T_(N-2); the three right-hand-side columns are the particular solution and the
+    responses to unit end tensions (set by the caller).  Shifted views keep every
+    index the loop variable (see shape_derivatives); the 3-D loop is written out.
+    """
+    N, d = Xs.shape
+    n_in = N - 2
+    bend = E > 0.0
+    off = 2.0 / (h * h)
+    ihh = 1.0 / (h * h)
+    bend7 = E * (7.0 + 2.0 * delta)
+    bend6 = E * 6.0
+    iso = 1.0 + 2.0 * delta
+    # interior node i = k + 1
+    xsm = Xs
+    xs0 = Xs[1:]
+    xsp = Xs[2:]
+    s1 = d1[1:]
+    s2 = d2[1:]
+    s3 = d3[1:]
+    s4 = d4[1:]
+    jac = J3[1:]
+    if d == 3:
+        for k in range(n_in):
+            sx = s1[k, 0]
+            sy = s1[k, 1]
+            sz = s1[k, 2]
+            xs_us = (sx * (jac[k, 0, 0] * sx + jac[k, 0, 1] * sy + jac[k, 0, 2] * sz)
+                     + sy * (jac[k, 1, 0] * sx + jac[k, 1, 1] * sy + jac[k, 1, 2] * sz)
+                     + sz * (jac[k, 2, 0] * sx + jac[k, 2, 1] * sy + jac[k, 2, 2] * sz))
+            seg2 = 0.0
+            for a in range(3):
+                dp = xsp[k, a] - xs0[k, a]
+                dm = xs0[k, a] - xsm[k, a]
+                seg2 += dp * dp + dm * dm
+            curv2 = s2[k, 0] * s2[k, 0] + s2[k, 1] * s2[k, 1] + s2[k, 2] * s2[k, 2]
+            rhs = -eta * xs_us + eta * gam * (1.0 - 0.5 * seg2 * ihh)
+            if bend:
+                c24 = s2[k, 0] * s4[k, 0] + s2[k, 1] * s4[k, 1] + s2[k, 2] * s4[k, 2]
+                c33 = s3[k, 0] * s3[k, 0] + s3[k, 1] * s3[k, 1] + s3[k, 2] * s3[k, 2]
+                rhs -= bend7 * c24 + bend6 * c33
+            tri_l[k] = off
+            tri_u[k] = off
+            tri_d[k] = -2.0 * off - iso * curv2
+            tri_rhs[k, 0] = rhs
+            tri_rhs[k, 1] = 0.0
+            tri_rhs[k, 2] = 0.0
+        return
+    for k in range(n_in):
+        xs_us = 0.0
+        seg2 = 0.0
+        curv2 = 0.0
+        c24 = 0.0
+        c33 = 0.0
+        for a in range(d):
+            acc = 0.0
+            for b in range(d):
+                acc += jac[k, a, b] * s1[k, b]
+            xs_us += s1[k, a] * acc
+            # penalty on the squared lengths of the two segments at node i: zero
+            # for an exactly inextensible polyline, whatever its curvature
+            dp = xsp[k, a] - xs0[k, a]
+            dm = xs0[k, a] - xsm[k, a]
+            seg2 += dp * dp + dm * dm
+            curv2 += s2[k, a] * s2[k, a]
+            if bend:
+                c24 += s2[k, a] * s4[k, a]
+                c33 += s3[k, a] * s3[k, a]
+        rhs = -eta * xs_us + eta * gam * (1.0 - 0.5 * seg2 * ihh)
+        if bend:
+            rhs -= bend7 * c24 + bend6 * c33
+        tri_l[k] = off
+        tri_u[k] = off
+        tri_d[k] = -2.0 * off - iso * curv2
+        tri_rhs[k, 0] = rhs
+        tri_rhs[k, 1] = 0.0
+        tri_rhs[k, 2] = 0.0
+
+
 @njit(cache=True, error_model="numpy")
 def tension_profile(tri_rhs, Tt, Th, h, T, Ts):
     """T = particular + Tt * response(tail) + Th * response(head); T_s second order."""
@@ -316,7 +400,7 @@ def tension_profile(tri_rhs, Tt, Th, h, T, Ts):
 
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
-def interior_bending_blocks(Xs, d1, T, Ts, wvel, blk, brhs, c0, ke, E, delta, h):
+def interior_bending_blocks(Xs, d1, T, Ts, wvel, blk, coef, brhs, c0, ke, E, delta, h):
     """The five blocks of every interior row (nodes 2 .. N-3) of the bending solve.
 
     Row i: ``c0 x_i - k2 x_ss - k1 x_s + (E/eta) M_i x_ssss`` with frozen
@@ -324,6 +408,8 @@ def interior_bending_blocks(Xs, d1, T, Ts, wvel, blk, brhs, c0, ke, E, delta, h)
     goes to the right-hand side, explicit), ``k1 = 2 T_s/eta + w`` (tension gradient
     and label advection), ``M = (1+2d) I + (1-2d) s s``.  Shifted views keep every
     index the loop variable (see shape_derivatives); 2 x 2 and 3 x 3 written out.
+    In 3-D only the rows next to the ends are stored as blocks, the rest as the nine
+    numbers that define them (``coef``, see :func:`bending_block`).
     """
     N, d = Xs.shape
     ih2 = 1.0 / (h * h)
@@ -340,6 +426,7 @@ def interior_bending_blocks(Xs, d1, T, Ts, wvel, blk, brhs, c0, ke, E, delta, h)
     Tsi = Ts[2:]
     wv = wvel[2:]
     B = blk[2:]
+    cf = coef[2:]
     r = brhs[2:]
     for k in range(N - 4):
         k2full = iso * Ti[k] * ke
@@ -390,18 +477,28 @@ def interior_bending_blocks(Xs, d1, T, Ts, wvel, blk, brhs, c0, ke, E, delta, h)
             mxy = qa * sx * sy
             mxz = qa * sx * sz
             myz = qa * sy * sz
-            for t in range(5):
-                c4 = 1.0 if (t == 0 or t == 4) else (6.0 if t == 2 else -4.0)
-                cm = lo if t == 1 else (dg if t == 2 else (up if t == 3 else 0.0))
-                B[k, t, 0, 0] = cm + c4 * mxx
-                B[k, t, 0, 1] = c4 * mxy
-                B[k, t, 0, 2] = c4 * mxz
-                B[k, t, 1, 0] = c4 * mxy
-                B[k, t, 1, 1] = cm + c4 * myy
-                B[k, t, 1, 2] = c4 * myz
-                B[k, t, 2, 0] = c4 * mxz
-                B[k, t, 2, 1] = c4 * myz
-                B[k, t, 2, 2] = cm + c4 * mzz
+            cf[k, 0] = lo
+            cf[k, 1] = dg
+            cf[k, 2] = up
+            cf[k, 3] = mxx
+            cf[k, 4] = myy
+            cf[k, 5] = mzz
+            cf[k, 6] = mxy
+            cf[k, 7] = mxz
+            cf[k, 8] = myz
+            if k + 2 < EDGE_ROWS or k + 2 >= N - EDGE_ROWS:
+                for t in range(5):
+                    c4 = 1.0 if (t == 0 or t == 4) else (6.0 if t == 2 else -4.0)
+                    cm = lo if t == 1 else (dg if t == 2 else (up if t == 3 else 0.0))
+                    B[k, t, 0, 0] = cm + c4 * mxx
+                    B[k, t, 0, 1] = c4 * mxy
+                    B[k, t, 0, 2] = c4 * mxz
+                    B[k, t, 1, 0] = c4 * mxy
+                    B[k, t, 1, 1] = cm + c4 * myy
+                    B[k, t, 1, 2] = c4 * myz
+                    B[k, t, 2, 0] = c4 * mxz
+                    B[k, t, 2, 1] = c4 * myz
+                    B[k, t, 2, 2] = cm + c4 * mzz
 
 
 @njit(cache=True, error_model="numpy")
@@ -409,7 +506,7 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
          fam, fpar, W, sphere_d3, sigma,
          Xs, Xnew, Xdot, d1, d2, d3, d4, pts3, u3, J3,
          T, Ts, tri_l, tri_d, tri_u, tri_rhs, tri_c, wvel,
-         blk, binv, bL, brhs, Tend, Vend, Rend, scratch, kinds, T_out, end_out):
+         blk, binv, bcoef, bupper, brhs, Tend, Vend, Rend, scratch, kinds, T_out, end_out):
     """Advance the state by one step in place; returns a status code (ST_*).
 
     On any status but ST_OK / ST_DEPLETED the state (X, stored thread, labels,
@@ -512,49 +609,7 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
         gam = par[P_GAMMA] / par[P_DT_RUN]
         n_in = N - 2
         off = 2.0 / (h * h)
-        ihh = 1.0 / (h * h)
-        bend7 = E * (7.0 + 2.0 * delta)
-        bend6 = E * 6.0
-        iso = 1.0 + 2.0 * delta
-        # interior node i = k + 1; shifted views keep every index the loop variable
-        # (see shape_derivatives)
-        xsm = Xs
-        xs0 = Xs[1:]
-        xsp = Xs[2:]
-        s1 = d1[1:]
-        s2 = d2[1:]
-        s3 = d3[1:]
-        s4 = d4[1:]
-        jac = J3[1:]
-        for k in range(n_in):
-            xs_us = 0.0
-            seg2 = 0.0
-            curv2 = 0.0
-            c24 = 0.0
-            c33 = 0.0
-            for a in range(d):
-                acc = 0.0
-                for b in range(d):
-                    acc += jac[k, a, b] * s1[k, b]
-                xs_us += s1[k, a] * acc
-                # penalty on the squared lengths of the two segments at node i: zero
-                # for an exactly inextensible polyline, whatever its curvature
-                dp = xsp[k, a] - xs0[k, a]
-                dm = xs0[k, a] - xsm[k, a]
-                seg2 += dp * dp + dm * dm
-                curv2 += s2[k, a] * s2[k, a]
-                if bend:
-                    c24 += s2[k, a] * s4[k, a]
-                    c33 += s3[k, a] * s3[k, a]
-            rhs = -eta * xs_us + eta * gam * (1.0 - 0.5 * seg2 * ihh)
-            if bend:
-                rhs -= bend7 * c24 + bend6 * c33
-            tri_l[k] = off
-            tri_u[k] = off
-            tri_d[k] = -2.0 * off - iso * curv2
-            tri_rhs[k, 0] = rhs
-            tri_rhs[k, 1] = 0.0
-            tri_rhs[k, 2] = 0.0
+        tension_rows(Xs, d1, d2, d3, d4, J3, tri_l, tri_d, tri_u, tri_rhs, eta, gam, E, delta, h)
         tri_rhs[0, 1] -= off          # response to T_tail = 1
         tri_rhs[n_in - 1, 2] -= off   # response to T_head = 1
         tridiagonal_solve(tri_l[:n_in], tri_d[:n_in], tri_u[:n_in], tri_rhs[:n_in], tri_c)
@@ -762,7 +817,7 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
                             blk[i, t, a, b] = 0.0
         ke = 1.0 / eta
         if bend:
-            interior_bending_blocks(Xs, d1, T, Ts, wvel, blk, brhs, c0, ke, E, delta, h)
+            interior_bending_blocks(Xs, d1, T, Ts, wvel, blk, bcoef, brhs, c0, ke, E, delta, h)
         for i in range(N):
             if bend and 2 <= i <= N - 3:
                 continue   # assigned above
@@ -894,7 +949,7 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
             if d == 2:
                 block_penta_solve2(blk, brhs, N, binv)
             else:
-                block_penta_solve3(blk, brhs, N, binv, bL)
+                bending_solve3(blk, bcoef, brhs, N, binv, bupper)
             for e in range(2):
                 ce = eff0 if e == 0 else eff1
                 node = 0 if e == 0 else N - 1
@@ -988,6 +1043,8 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
             diag[D_BADQTY] = BAD_POSITION
             return ST_BLOWUP
 
+        smin, smax = segment_extremes(Xnew)
+
     # ---- 6. commit
     for e in range(2):
         sendsp[e] = sends[e]
@@ -1011,9 +1068,9 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
     sc[S_T] = t_old + dt
     sc[S_STEPS] += 1.0
     sc[S_FIRST] = 1.0 if status == ST_DEPLETED else 0.0
-    # length error of the committed shape
+    # length error of the committed shape (the segments measured above, or after the
+    # projection)
     hn = L_new / (N - 1)
-    smin, smax = segment_extremes(X)
     err = max(math.sqrt(smax) / hn - 1.0, 1.0 - math.sqrt(smin) / hn)
     diag[D_LENERR] = err
     for i in range(N):
@@ -1031,7 +1088,7 @@ def advance(t_stop, max_steps, X, Xp, lrem, lremp, sends, sendsp, code, pin, par
             fam, fpar, W, sphere_d3, sigma,
             Xs, Xnew, Xdot, d1, d2, d3, d4, pts3, u3, J3,
             T, Ts, tri_l, tri_d, tri_u, tri_rhs, tri_c, wvel,
-            blk, binv, bL, brhs, Tend, Vend, Rend, scratch, kinds, T_out, end_out):
+            blk, binv, bcoef, bupper, brhs, Tend, Vend, Rend, scratch, kinds, T_out, end_out):
     """Step until ``t >= t_stop`` (within dt/2), ``max_steps`` steps, or an event.
 
     The last steps before a skein depletes are each taken as SUBSTEPS steps of
@@ -1056,7 +1113,7 @@ def advance(t_stop, max_steps, X, Xp, lrem, lremp, sends, sendsp, code, pin, par
                       fam, fpar, W, sphere_d3, sigma,
                       Xs, Xnew, Xdot, d1, d2, d3, d4, pts3, u3, J3,
                       T, Ts, tri_l, tri_d, tri_u, tri_rhs, tri_c, wvel,
-                      blk, binv, bL, brhs, Tend, Vend, Rend, scratch, kinds, T_out, end_out)
+                      blk, binv, bcoef, bupper, brhs, Tend, Vend, Rend, scratch, kinds, T_out, end_out)
             if st == ST_OK or st == ST_DEPLETED:
                 done += 1
             if st != ST_OK:
@@ -1074,7 +1131,7 @@ def advance(t_stop, max_steps, X, Xp, lrem, lremp, sends, sendsp, code, pin, par
                       fam, fpar, W, sphere_d3, sigma,
                       Xs, Xnew, Xdot, d1, d2, d3, d4, pts3, u3, J3,
                       T, Ts, tri_l, tri_d, tri_u, tri_rhs, tri_c, wvel,
-                      blk, binv, bL, brhs, Tend, Vend, Rend, scratch, kinds, T_out, end_out)
+                      blk, binv, bcoef, bupper, brhs, Tend, Vend, Rend, scratch, kinds, T_out, end_out)
             if st == ST_DEPLETED:
                 depleted = True
             elif st != ST_OK:
