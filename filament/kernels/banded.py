@@ -273,71 +273,97 @@ def _mv3(a, x0, x1, x2):
             a[6] * x0 + a[7] * x1 + a[8] * x2)
 
 
-#: rows of the bending system that are stored as blocks (the rest as coefficients)
+#: rows of the 3-D bending system within this many of an end are stored as blocks
 EDGE_ROWS = 3
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _scaled(c, a):
+    return (c * a[0], c * a[1], c * a[2], c * a[3], c * a[4], c * a[5], c * a[6], c * a[7],
+            c * a[8])
+
+
 @njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
-def bending_block(blk, coef, j, t, n):
+def bending_block(blk, coef, q, j, t, n):
     """Block (j, j + t - 2) of the 3-D bending system.
 
     Rows within EDGE_ROWS of an end are stored in ``blk`` (the end conditions and
-    their condensation change them); an interior row is ``cm_t I + c4_t M_j`` with
-    ``(cm_1, cm_2, cm_3) = coef[j, 0:3]`` (the second-order stencil), ``c4`` the
-    x_ssss stencil (1, -4, 6, -4, 1) and the symmetric ``M_j`` in ``coef[j, 3:9]``
-    (xx, yy, zz, xy, xz, yz).
+    their condensation change them).  An interior row has been multiplied by the
+    inverse mobility ``G_j = M_j^-1``, which makes its fourth-derivative part
+    isotropic: the block is ``cm_t G_j + c4_t q I`` with ``(cm_1, cm_2, cm_3) =
+    coef[j, 0:3]`` (the second-order stencil), ``c4`` the x_ssss stencil (1, -4, 6,
+    -4, 1) and the symmetric ``G_j`` in ``coef[j, 3:9]`` (xx, yy, zz, xy, xz, yz).
     """
     if j < EDGE_ROWS or j >= n - EDGE_ROWS:
         return _ld3(blk, j, t)
-    c4 = 1.0 if (t == 0 or t == 4) else (6.0 if t == 2 else -4.0)
+    c4q = q * (1.0 if (t == 0 or t == 4) else (6.0 if t == 2 else -4.0))
     cm = coef[j, t - 1] if (t >= 1 and t <= 3) else 0.0
-    mxy = c4 * coef[j, 6]
-    mxz = c4 * coef[j, 7]
-    myz = c4 * coef[j, 8]
-    return (cm + c4 * coef[j, 3], mxy, mxz,
-            mxy, cm + c4 * coef[j, 4], myz,
-            mxz, myz, cm + c4 * coef[j, 5])
+    gxy = cm * coef[j, 6]
+    gxz = cm * coef[j, 7]
+    gyz = cm * coef[j, 8]
+    return (c4q + cm * coef[j, 3], gxy, gxz,
+            gxy, c4q + cm * coef[j, 4], gyz,
+            gxz, gyz, c4q + cm * coef[j, 5])
 
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
-def bending_solve3(blk, coef, rhs, n, inv, upper):
+def bending_solve3(blk, coef, q, rhs, n, inv, upper):
     """Solve the 3-D bending system in place (block LU without pivoting).
 
-    The same elimination as :func:`block_penta_solve3`, but the interior blocks are
-    formed on the fly from nine coefficients per row (:func:`bending_block`) instead
-    of being stored (45 numbers per row), and the two rows below the pivot that the
-    elimination modifies are carried in registers.  ``inv`` (n, 3, 3) and ``upper``
-    (n, 3, 3) are scratch: the inverted pivots and the modified first upper blocks,
-    kept for the back substitution.
+    The elimination of :func:`block_penta_solve3` with three savings: the interior
+    blocks are formed on the fly from nine numbers per row (:func:`bending_block`)
+    instead of being stored (45), the two rows below the pivot that the elimination
+    modifies are carried in registers, and in the rows scaled by their inverse
+    mobility the outermost blocks are ``q I``, which turns four of the six 3 x 3
+    products per row into scalings.  ``inv`` and ``upper`` (n, 3, 3) are scratch:
+    the inverted pivots and the modified first upper blocks, kept for the back
+    substitution.
     """
     zero = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    diag = bending_block(blk, coef, 0, 2, n)
-    up1 = bending_block(blk, coef, 0, 3, n)
-    next_lo = bending_block(blk, coef, 1, 1, n)      # row i+1, column i
-    next_diag = bending_block(blk, coef, 1, 2, n)    # row i+1, column i+1
+    diag = bending_block(blk, coef, q, 0, 2, n)
+    up1 = bending_block(blk, coef, q, 0, 3, n)
+    next_lo = bending_block(blk, coef, q, 1, 1, n)      # row i+1, column i
+    next_diag = bending_block(blk, coef, q, 1, 2, n)    # row i+1, column i+1
     for i in range(n):
         w = _inv3(diag)
         for c in range(9):
             inv[i, c // 3, c % 3] = w[c]
             upper[i, c // 3, c % 3] = up1[c]
+        scaled_i = EDGE_ROWS <= i < n - EDGE_ROWS           # block (i, i+2) is q I
+        scaled_k = EDGE_ROWS <= i + 2 < n - EDGE_ROWS       # block (i+2, i) is q I
         u1 = up1
-        u2 = bending_block(blk, coef, i, 4, n) if i + 2 < n else zero
+        u2 = bending_block(blk, coef, q, i, 4, n) if (i + 2 < n and not scaled_i) else zero
         r0 = rhs[i, 0]
         r1 = rhs[i, 1]
         r2 = rhs[i, 2]
         if i + 1 < n:
             l = _mm3(next_lo, w)
             diag = _sub33(next_diag, _mm3(l, u1))
-            up1 = _sub33(bending_block(blk, coef, i + 1, 3, n), _mm3(l, u2)) if i + 2 < n else zero
+            if i + 2 < n:
+                b13 = bending_block(blk, coef, q, i + 1, 3, n)
+                up1 = _sub33(b13, _scaled(q, l) if scaled_i else _mm3(l, u2))
+            else:
+                up1 = zero
             y = _mv3(l, r0, r1, r2)
             rhs[i + 1, 0] -= y[0]
             rhs[i + 1, 1] -= y[1]
             rhs[i + 1, 2] -= y[2]
         if i + 2 < n:
-            l = _mm3(bending_block(blk, coef, i + 2, 0, n), w)
-            next_lo = _sub33(bending_block(blk, coef, i + 2, 1, n), _mm3(l, u1))
-            next_diag = _sub33(bending_block(blk, coef, i + 2, 2, n), _mm3(l, u2))
-            y = _mv3(l, r0, r1, r2)
+            b21 = bending_block(blk, coef, q, i + 2, 1, n)
+            b22 = bending_block(blk, coef, q, i + 2, 2, n)
+            if scaled_k:
+                # l = q w: its products are w u1 (one 3 x 3 product) and w u2
+                next_lo = _sub33(b21, _scaled(q, _mm3(w, u1)))
+                if scaled_i:
+                    next_diag = _sub33(b22, _scaled(q * q, w))
+                else:
+                    next_diag = _sub33(b22, _scaled(q, _mm3(w, u2)))
+                y = _mv3(w, q * r0, q * r1, q * r2)
+            else:
+                l = _mm3(bending_block(blk, coef, q, i + 2, 0, n), w)
+                next_lo = _sub33(b21, _mm3(l, u1))
+                next_diag = _sub33(b22, _mm3(l, u2) if not scaled_i else _scaled(q, l))
+                y = _mv3(l, r0, r1, r2)
             rhs[i + 2, 0] -= y[0]
             rhs[i + 2, 1] -= y[1]
             rhs[i + 2, 2] -= y[2]
@@ -357,10 +383,15 @@ def bending_solve3(blk, coef, rhs, n, inv, upper):
             v1 -= u[1]
             v2 -= u[2]
         if i + 2 < n:
-            u = _mv3(bending_block(blk, coef, i, 4, n), y0, y1, y2)
-            v0 -= u[0]
-            v1 -= u[1]
-            v2 -= u[2]
+            if EDGE_ROWS <= i < n - EDGE_ROWS:
+                v0 -= q * y0
+                v1 -= q * y1
+                v2 -= q * y2
+            else:
+                u = _mv3(_ld3(blk, i, 4), y0, y1, y2)
+                v0 -= u[0]
+                v1 -= u[1]
+                v2 -= u[2]
         y0 = x0
         y1 = x1
         y2 = x2

@@ -408,8 +408,10 @@ def interior_bending_blocks(Xs, d1, T, Ts, wvel, blk, coef, brhs, c0, ke, E, del
     goes to the right-hand side, explicit), ``k1 = 2 T_s/eta + w`` (tension gradient
     and label advection), ``M = (1+2d) I + (1-2d) s s``.  Shifted views keep every
     index the loop variable (see shape_derivatives); 2 x 2 and 3 x 3 written out.
-    In 3-D only the rows next to the ends are stored as blocks, the rest as the nine
-    numbers that define them (``coef``, see :func:`bending_block`).
+    In 3-D only the rows next to the ends are stored as blocks; the others are
+    multiplied by the inverse mobility and stored as the nine numbers that define
+    them (``coef``, see :func:`bending_block`), their right-hand sides scaled alike.
+    Returns ``q = E / (eta h^4)``.
     """
     N, d = Xs.shape
     ih2 = 1.0 / (h * h)
@@ -470,23 +472,16 @@ def interior_bending_blocks(Xs, d1, T, Ts, wvel, blk, coef, brhs, c0, ke, E, del
             sx = s1[k, 0]
             sy = s1[k, 1]
             sz = s1[k, 2]
-            qa = q * anis / (sx * sx + sy * sy + sz * sz)
-            mxx = qiso + qa * sx * sx
-            myy = qiso + qa * sy * sy
-            mzz = qiso + qa * sz * sz
-            mxy = qa * sx * sy
-            mxz = qa * sx * sz
-            myz = qa * sy * sz
-            cf[k, 0] = lo
-            cf[k, 1] = dg
-            cf[k, 2] = up
-            cf[k, 3] = mxx
-            cf[k, 4] = myy
-            cf[k, 5] = mzz
-            cf[k, 6] = mxy
-            cf[k, 7] = mxz
-            cf[k, 8] = myz
+            nrm2 = sx * sx + sy * sy + sz * sz
             if k + 2 < EDGE_ROWS or k + 2 >= N - EDGE_ROWS:
+                # a row next to an end: stored as blocks (the end conditions change it)
+                qa = q * anis / nrm2
+                mxx = qiso + qa * sx * sx
+                myy = qiso + qa * sy * sy
+                mzz = qiso + qa * sz * sz
+                mxy = qa * sx * sy
+                mxz = qa * sx * sz
+                myz = qa * sy * sz
                 for t in range(5):
                     c4 = 1.0 if (t == 0 or t == 4) else (6.0 if t == 2 else -4.0)
                     cm = lo if t == 1 else (dg if t == 2 else (up if t == 3 else 0.0))
@@ -499,6 +494,33 @@ def interior_bending_blocks(Xs, d1, T, Ts, wvel, blk, coef, brhs, c0, ke, E, del
                     B[k, t, 2, 0] = c4 * mxz
                     B[k, t, 2, 1] = c4 * myz
                     B[k, t, 2, 2] = cm + c4 * mzz
+                continue
+            # an interior row times the inverse mobility M^-1 = (I - g s s) / (1+2d),
+            # g = (1-2d) / (2 |s|^2) (the two eigenvalues of M sum to 2)
+            g = anis / (2.0 * nrm2)
+            ig = 1.0 / iso
+            gxx = ig * (1.0 - g * sx * sx)
+            gyy = ig * (1.0 - g * sy * sy)
+            gzz = ig * (1.0 - g * sz * sz)
+            gxy = -ig * g * sx * sy
+            gxz = -ig * g * sx * sz
+            gyz = -ig * g * sy * sz
+            cf[k, 0] = lo
+            cf[k, 1] = dg
+            cf[k, 2] = up
+            cf[k, 3] = gxx
+            cf[k, 4] = gyy
+            cf[k, 5] = gzz
+            cf[k, 6] = gxy
+            cf[k, 7] = gxz
+            cf[k, 8] = gyz
+            r0 = r[k, 0]
+            r1 = r[k, 1]
+            r2 = r[k, 2]
+            r[k, 0] = gxx * r0 + gxy * r1 + gxz * r2
+            r[k, 1] = gxy * r0 + gyy * r1 + gyz * r2
+            r[k, 2] = gxz * r0 + gyz * r1 + gzz * r2
+    return q
 
 
 @njit(cache=True, error_model="numpy")
@@ -817,7 +839,8 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
                             blk[i, t, a, b] = 0.0
         ke = 1.0 / eta
         if bend:
-            interior_bending_blocks(Xs, d1, T, Ts, wvel, blk, bcoef, brhs, c0, ke, E, delta, h)
+            qbend = interior_bending_blocks(Xs, d1, T, Ts, wvel, blk, bcoef, brhs, c0, ke, E, delta,
+                                            h)
         for i in range(N):
             if bend and 2 <= i <= N - 3:
                 continue   # assigned above
@@ -949,7 +972,7 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
             if d == 2:
                 block_penta_solve2(blk, brhs, N, binv)
             else:
-                bending_solve3(blk, bcoef, brhs, N, binv, bupper)
+                bending_solve3(blk, bcoef, qbend, brhs, N, binv, bupper)
             for e in range(2):
                 ce = eff0 if e == 0 else eff1
                 node = 0 if e == 0 else N - 1
