@@ -620,10 +620,13 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
                 for a in range(d):
                     Xs[i, a] = Xnew[i, a]
         shape_derivatives(Xs, h, W, d1, d2, d3, d4, 4 if E > 0.0 else 2)
-        for i in range(N):
-            for a in range(3):
-                pts3[i, a] = Xs[i, a] if a < d else 0.0
-        evaluate_flow(fam, fpar, pts3, u3, J3)
+        if d == 3:
+            evaluate_flow(fam, fpar, Xs, u3, J3)
+        else:
+            for i in range(N):
+                for a in range(3):
+                    pts3[i, a] = Xs[i, a] if a < d else 0.0
+            evaluate_flow(fam, fpar, pts3, u3, J3)
 
         # ---- 2. tension: 2 T_ss - (1+2d)|x_ss|^2 T = rhs, interior nodes 1..N-2
         # the penalty relaxes at a fixed rate, length_penalty / numerics.dt: sub-steps
@@ -986,9 +989,9 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
                             j = node + k if e == 0 else node - k
                             acc -= scoef[e, k] * brhs[j, a]
                         brhs[node, a] = acc / scoef[e, 0]
-            for i in range(N):
-                for a in range(d):
-                    Xnew[i, a] = brhs[i, a]
+            xnf = Xnew.reshape(-1)
+            for k in range(N * d):
+                xnf[k] = brf[k]
         else:
             for i in range(N):
                 for a in range(3):
