@@ -1178,3 +1178,15 @@ def advance(t_stop, max_steps, X, Xp, lrem, lremp, sends, sendsp, code, pin, par
         if depleted:
             return ST_DEPLETED, done
     return ST_OK, done
+
+
+def _drop_stale_caches():
+    import sys
+
+    from ..reduced import peel
+    from . import banded, flow
+    from .cache import drop_stale_caches
+    drop_stale_caches([sys.modules[__name__], banded, flow, peel])
+
+
+_drop_stale_caches()
