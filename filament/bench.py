@@ -10,6 +10,7 @@ import importlib
 BENCHMARKS = {
     "reduced": "one reduced case end to end and the whole Fig. 8 grid",
     "speed": "node-steps per second of the filament engine versus N",
+    "profile": "where one step spends its time (the step kernel cut after each section)",
     "accuracy": "work-precision: error versus wall time over nodes, dt and integrator",
     "frames": "cost of writing a VTK frame relative to a time step",
     "startup": "cold and warm start of a small scene",

@@ -63,7 +63,7 @@ def test_block_penta_solve_matches_dense(n, d):
     if d == 2:
         block_penta_solve2(B.copy(), x, n, np.zeros((n, 2, 2)))
     else:
-        block_penta_solve3(B.copy(), x, n, np.zeros((n, 3, 3)), np.zeros((3, 3)))
+        block_penta_solve3(B.copy(), x, n, np.zeros((n, 3, 3)))
     assert rel_err(x, ref) < TOL
 
 

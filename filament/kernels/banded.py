@@ -3,11 +3,15 @@
 * :func:`tridiagonal_solve`: Thomas algorithm, from both ends, for three
   right-hand sides that share one matrix (the tension equation and its two end
   responses; the bending-free position solve).
-* :func:`block_penta_solve2` / :func:`block_penta_solve3`: block LU without
-  pivoting of a block pentadiagonal matrix with 2 x 2 or 3 x 3 blocks, ``B[i, t]``
-  the block at (i, i + t - 2) (the implicit bending solve; the end nodes that would
-  widen the band are condensed out by the caller, which leaves a matrix dominated
-  by its diagonal blocks ``c0 I + 6 E/(eta h^4) M``).
+* :func:`block_penta_solve2`: block LU without pivoting of a block pentadiagonal
+  matrix with 2 x 2 blocks, ``B[i, t]`` the block at (i, i + t - 2) (the planar
+  bending solve).  :func:`block_penta_solve3` is the same for 3 x 3 blocks (the
+  reference for the next one).
+* :func:`bending_solve3`: the 3-D bending solve, the interior blocks formed on the
+  fly from nine numbers per row.
+
+The end nodes that would widen the band are condensed out by the caller, which
+leaves matrices dominated by their diagonal blocks ``c0 I + 6 E/(eta h^4) M``.
 """
 import numpy as np
 from numba import njit
@@ -34,13 +38,21 @@ def tridiagonal_solve(lower, diag, upper, rhs, cprime):
     ib = 1.0 / diag[0]
     ci = upper[0] * ib
     cprime[0] = ci
-    a0 = rhs[0, 0] * ib; a1 = rhs[0, 1] * ib; a2 = rhs[0, 2] * ib
-    rhs[0, 0] = a0; rhs[0, 1] = a1; rhs[0, 2] = a2
+    a0 = rhs[0, 0] * ib
+    a1 = rhs[0, 1] * ib
+    a2 = rhs[0, 2] * ib
+    rhs[0, 0] = a0
+    rhs[0, 1] = a1
+    rhs[0, 2] = a2
     jb = 1.0 / diag[n - 1]
     cj = lower[n - 1] * jb
     cprime[n - 1] = cj
-    b0 = rhs[n - 1, 0] * jb; b1 = rhs[n - 1, 1] * jb; b2 = rhs[n - 1, 2] * jb
-    rhs[n - 1, 0] = b0; rhs[n - 1, 1] = b1; rhs[n - 1, 2] = b2
+    b0 = rhs[n - 1, 0] * jb
+    b1 = rhs[n - 1, 1] * jb
+    b2 = rhs[n - 1, 2] * jb
+    rhs[n - 1, 0] = b0
+    rhs[n - 1, 1] = b1
+    rhs[n - 1, 2] = b2
     for i in range(1, top):
         j = n - 1 - i
         li = lower[i]
@@ -57,8 +69,12 @@ def tridiagonal_solve(lower, diag, upper, rhs, cprime):
         b0 = (rhs[j, 0] - uj * b0) * jb
         b1 = (rhs[j, 1] - uj * b1) * jb
         b2 = (rhs[j, 2] - uj * b2) * jb
-        rhs[i, 0] = a0; rhs[i, 1] = a1; rhs[i, 2] = a2
-        rhs[j, 0] = b0; rhs[j, 1] = b1; rhs[j, 2] = b2
+        rhs[i, 0] = a0
+        rhs[i, 1] = a1
+        rhs[i, 2] = a2
+        rhs[j, 0] = b0
+        rhs[j, 1] = b1
+        rhs[j, 2] = b2
     if n - top > top:
         j = top
         uj = upper[j]
@@ -68,60 +84,51 @@ def tridiagonal_solve(lower, diag, upper, rhs, cprime):
         b0 = (rhs[j, 0] - uj * b0) * jb
         b1 = (rhs[j, 1] - uj * b1) * jb
         b2 = (rhs[j, 2] - uj * b2) * jb
-        rhs[j, 0] = b0; rhs[j, 1] = b1; rhs[j, 2] = b2
+        rhs[j, 0] = b0
+        rhs[j, 1] = b1
+        rhs[j, 2] = b2
     a = top - 1
     b = top
     det = 1.0 / (1.0 - ci * cj)
-    a0 = (a0 - ci * b0) * det; a1 = (a1 - ci * b1) * det; a2 = (a2 - ci * b2) * det
-    b0 = b0 - cj * a0; b1 = b1 - cj * a1; b2 = b2 - cj * a2
-    rhs[a, 0] = a0; rhs[a, 1] = a1; rhs[a, 2] = a2
-    rhs[b, 0] = b0; rhs[b, 1] = b1; rhs[b, 2] = b2
+    a0 = (a0 - ci * b0) * det
+    a1 = (a1 - ci * b1) * det
+    a2 = (a2 - ci * b2) * det
+    b0 = b0 - cj * a0
+    b1 = b1 - cj * a1
+    b2 = b2 - cj * a2
+    rhs[a, 0] = a0
+    rhs[a, 1] = a1
+    rhs[a, 2] = a2
+    rhs[b, 0] = b0
+    rhs[b, 1] = b1
+    rhs[b, 2] = b2
     for t in range(n - 1 - b):
         j = b + 1 + t
         cj = cprime[j]
-        b0 = rhs[j, 0] - cj * b0; b1 = rhs[j, 1] - cj * b1; b2 = rhs[j, 2] - cj * b2
-        rhs[j, 0] = b0; rhs[j, 1] = b1; rhs[j, 2] = b2
+        b0 = rhs[j, 0] - cj * b0
+        b1 = rhs[j, 1] - cj * b1
+        b2 = rhs[j, 2] - cj * b2
+        rhs[j, 0] = b0
+        rhs[j, 1] = b1
+        rhs[j, 2] = b2
         i = a - 1 - t
         if i >= 0:
             ci = cprime[i]
-            a0 = rhs[i, 0] - ci * a0; a1 = rhs[i, 1] - ci * a1; a2 = rhs[i, 2] - ci * a2
-            rhs[i, 0] = a0; rhs[i, 1] = a1; rhs[i, 2] = a2
+            a0 = rhs[i, 0] - ci * a0
+            a1 = rhs[i, 1] - ci * a1
+            a2 = rhs[i, 2] - ci * a2
+            rhs[i, 0] = a0
+            rhs[i, 1] = a1
+            rhs[i, 2] = a2
 
 
-@njit(cache=True, error_model="numpy")
-def _invert_small(A, out, d):
-    """Inverse of a d x d block, d = 1, 2 or 3, by cofactors."""
-    if d == 1:
-        out[0, 0] = 1.0 / A[0, 0]
-    elif d == 2:
-        det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
-        out[0, 0] = A[1, 1] / det
-        out[0, 1] = -A[0, 1] / det
-        out[1, 0] = -A[1, 0] / det
-        out[1, 1] = A[0, 0] / det
-    else:
-        c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
-        c01 = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
-        c02 = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
-        det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
-        out[0, 0] = c00 / det
-        out[1, 0] = c01 / det
-        out[2, 0] = c02 / det
-        out[0, 1] = (A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2]) / det
-        out[1, 1] = (A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]) / det
-        out[2, 1] = (A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1]) / det
-        out[0, 2] = (A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]) / det
-        out[1, 2] = (A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]) / det
-        out[2, 2] = (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]) / det
-
-
-@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _ld3(B, i, t):
     return (B[i, t, 0, 0], B[i, t, 0, 1], B[i, t, 0, 2],
             B[i, t, 1, 0], B[i, t, 1, 1], B[i, t, 1, 2],
             B[i, t, 2, 0], B[i, t, 2, 1], B[i, t, 2, 2])
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _mm3(a, b):
     return (a[0] * b[0] + a[1] * b[3] + a[2] * b[6],
             a[0] * b[1] + a[1] * b[4] + a[2] * b[7],
@@ -133,13 +140,19 @@ def _mm3(a, b):
             a[6] * b[1] + a[7] * b[4] + a[8] * b[7],
             a[6] * b[2] + a[7] * b[5] + a[8] * b[8])
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _sub3(B, i, t, m):
-    B[i, t, 0, 0] -= m[0]; B[i, t, 0, 1] -= m[1]; B[i, t, 0, 2] -= m[2]
-    B[i, t, 1, 0] -= m[3]; B[i, t, 1, 1] -= m[4]; B[i, t, 1, 2] -= m[5]
-    B[i, t, 2, 0] -= m[6]; B[i, t, 2, 1] -= m[7]; B[i, t, 2, 2] -= m[8]
+    B[i, t, 0, 0] -= m[0]
+    B[i, t, 0, 1] -= m[1]
+    B[i, t, 0, 2] -= m[2]
+    B[i, t, 1, 0] -= m[3]
+    B[i, t, 1, 1] -= m[4]
+    B[i, t, 1, 2] -= m[5]
+    B[i, t, 2, 0] -= m[6]
+    B[i, t, 2, 1] -= m[7]
+    B[i, t, 2, 2] -= m[8]
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _inv3(a):
     c00 = a[4] * a[8] - a[5] * a[7]
     c01 = a[5] * a[6] - a[3] * a[8]
@@ -150,8 +163,8 @@ def _inv3(a):
             c02 * r, (a[1] * a[6] - a[0] * a[7]) * r, (a[0] * a[4] - a[1] * a[3]) * r)
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
-def block_penta_solve3(B, rhs, n, inv, L):
-    """Solve in place, 3 x 3 blocks; ``inv`` (n, 3, 3) is scratch, ``L`` unused.
+def block_penta_solve3(B, rhs, n, inv):
+    """Solve in place, 3 x 3 blocks; ``inv`` (n, 3, 3) is scratch.
 
     The block products are written out on tuples of scalars (kept in registers)
     and fused multiply-adds are allowed: 74 -> 45 ns per node at n = 1024 against
@@ -161,7 +174,9 @@ def block_penta_solve3(B, rhs, n, inv, L):
         w = _inv3(_ld3(B, i, 2))
         for c in range(9):
             inv[i, c // 3, c % 3] = w[c]
-        r0 = rhs[i, 0]; r1 = rhs[i, 1]; r2 = rhs[i, 2]
+        r0 = rhs[i, 0]
+        r1 = rhs[i, 1]
+        r2 = rhs[i, 2]
         if i + 1 < n:
             u3 = _ld3(B, i, 3)
             l = _mm3(_ld3(B, i + 1, 1), w)
@@ -179,10 +194,16 @@ def block_penta_solve3(B, rhs, n, inv, L):
                 rhs[i + 2, 0] -= l[0] * r0 + l[1] * r1 + l[2] * r2
                 rhs[i + 2, 1] -= l[3] * r0 + l[4] * r1 + l[5] * r2
                 rhs[i + 2, 2] -= l[6] * r0 + l[7] * r1 + l[8] * r2
-    x0 = 0.0; x1 = 0.0; x2 = 0.0   # x_(i+1)
-    y0 = 0.0; y1 = 0.0; y2 = 0.0   # x_(i+2)
+    x0 = 0.0
+    x1 = 0.0
+    x2 = 0.0   # x_(i+1)
+    y0 = 0.0
+    y1 = 0.0
+    y2 = 0.0   # x_(i+2)
     for i in range(n - 1, -1, -1):
-        v0 = rhs[i, 0]; v1 = rhs[i, 1]; v2 = rhs[i, 2]
+        v0 = rhs[i, 0]
+        v1 = rhs[i, 1]
+        v2 = rhs[i, 2]
         if i + 1 < n:
             v0 -= B[i, 3, 0, 0] * x0 + B[i, 3, 0, 1] * x1 + B[i, 3, 0, 2] * x2
             v1 -= B[i, 3, 1, 0] * x0 + B[i, 3, 1, 1] * x1 + B[i, 3, 1, 2] * x2
@@ -191,14 +212,18 @@ def block_penta_solve3(B, rhs, n, inv, L):
             v0 -= B[i, 4, 0, 0] * y0 + B[i, 4, 0, 1] * y1 + B[i, 4, 0, 2] * y2
             v1 -= B[i, 4, 1, 0] * y0 + B[i, 4, 1, 1] * y1 + B[i, 4, 1, 2] * y2
             v2 -= B[i, 4, 2, 0] * y0 + B[i, 4, 2, 1] * y1 + B[i, 4, 2, 2] * y2
-        y0 = x0; y1 = x1; y2 = x2
+        y0 = x0
+        y1 = x1
+        y2 = x2
         x0 = inv[i, 0, 0] * v0 + inv[i, 0, 1] * v1 + inv[i, 0, 2] * v2
         x1 = inv[i, 1, 0] * v0 + inv[i, 1, 1] * v1 + inv[i, 1, 2] * v2
         x2 = inv[i, 2, 0] * v0 + inv[i, 2, 1] * v1 + inv[i, 2, 2] * v2
-        rhs[i, 0] = x0; rhs[i, 1] = x1; rhs[i, 2] = x2
+        rhs[i, 0] = x0
+        rhs[i, 1] = x1
+        rhs[i, 2] = x2
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def _mul2(a00, a01, a10, a11, b00, b01, b10, b11):
     return (a00 * b00 + a01 * b10, a00 * b01 + a01 * b11,
             a10 * b00 + a11 * b10, a10 * b01 + a11 * b11)
@@ -254,19 +279,19 @@ def block_penta_solve2(B, rhs, n, inv):
         rhs[i, 1] = inv[i, 1, 0] * v0 + inv[i, 1, 1] * v1
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _sub33(a, b):
     return (a[0] - b[0], a[1] - b[1], a[2] - b[2], a[3] - b[3], a[4] - b[4],
             a[5] - b[5], a[6] - b[6], a[7] - b[7], a[8] - b[8])
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _ld33(A, i):
     return (A[i, 0, 0], A[i, 0, 1], A[i, 0, 2], A[i, 1, 0], A[i, 1, 1], A[i, 1, 2],
             A[i, 2, 0], A[i, 2, 1], A[i, 2, 2])
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _mv3(a, x0, x1, x2):
     return (a[0] * x0 + a[1] * x1 + a[2] * x2,
             a[3] * x0 + a[4] * x1 + a[5] * x2,
@@ -277,13 +302,13 @@ def _mv3(a, x0, x1, x2):
 EDGE_ROWS = 3
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def _scaled(c, a):
     return (c * a[0], c * a[1], c * a[2], c * a[3], c * a[4], c * a[5], c * a[6], c * a[7],
             c * a[8])
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def bending_block(blk, coef, q, j, t, n):
     """Block (j, j + t - 2) of the 3-D bending system.
 
