@@ -10,8 +10,7 @@ Sizes cover the smallest system the engine builds (8 nodes), odd and even sizes
 import numpy as np
 import pytest
 
-from filament.kernels.banded import (EDGE_ROWS, bending_solve3, block_penta_solve2,
-                                     block_penta_solve3, tridiagonal_solve)
+from filament.kernels.banded import EDGE_ROWS, bending_solve3, block_penta_solve2, tridiagonal_solve
 
 SIZES = (1, 2, 3, 4, 5, 8, 9, 16, 33, 1024)
 TOL = 1e-12
@@ -53,17 +52,13 @@ def random_blocks(rng, n, d):
 
 
 @pytest.mark.parametrize("n", [s for s in SIZES if s >= 3])
-@pytest.mark.parametrize("d", [2, 3])
-def test_block_penta_solve_matches_dense(n, d):
-    rng = np.random.default_rng(10 * n + d)
-    B = random_blocks(rng, n, d)
-    rhs = rng.normal(size=(n, d))
-    ref = np.linalg.solve(dense(B), rhs.ravel()).reshape(n, d)
+def test_block_penta_solve2_matches_dense(n):
+    rng = np.random.default_rng(n)
+    B = random_blocks(rng, n, 2)
+    rhs = rng.normal(size=(n, 2))
+    ref = np.linalg.solve(dense(B), rhs.ravel()).reshape(n, 2)
     x = rhs.copy()
-    if d == 2:
-        block_penta_solve2(B.copy(), x, n, np.zeros((n, 2, 2)))
-    else:
-        block_penta_solve3(B.copy(), x, n, np.zeros((n, 3, 3)))
+    block_penta_solve2(B.copy(), x, n, np.zeros((n, 2, 2)))
     assert rel_err(x, ref) < TOL
 
 

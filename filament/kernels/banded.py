@@ -5,8 +5,7 @@
   responses; the bending-free position solve).
 * :func:`block_penta_solve2`: block LU without pivoting of a block pentadiagonal
   matrix with 2 x 2 blocks, ``B[i, t]`` the block at (i, i + t - 2) (the planar
-  bending solve).  :func:`block_penta_solve3` is the same for 3 x 3 blocks (the
-  reference for the next one).
+  bending solve).
 * :func:`bending_solve3`: the 3-D bending solve, the interior blocks formed on the
   fly from nine numbers per row.
 
@@ -141,18 +140,6 @@ def _mm3(a, b):
             a[6] * b[2] + a[7] * b[5] + a[8] * b[8])
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
-def _sub3(B, i, t, m):
-    B[i, t, 0, 0] -= m[0]
-    B[i, t, 0, 1] -= m[1]
-    B[i, t, 0, 2] -= m[2]
-    B[i, t, 1, 0] -= m[3]
-    B[i, t, 1, 1] -= m[4]
-    B[i, t, 1, 2] -= m[5]
-    B[i, t, 2, 0] -= m[6]
-    B[i, t, 2, 1] -= m[7]
-    B[i, t, 2, 2] -= m[8]
-
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _inv3(a):
     c00 = a[4] * a[8] - a[5] * a[7]
     c01 = a[5] * a[6] - a[3] * a[8]
@@ -161,67 +148,6 @@ def _inv3(a):
     return (c00 * r, (a[2] * a[7] - a[1] * a[8]) * r, (a[1] * a[5] - a[2] * a[4]) * r,
             c01 * r, (a[0] * a[8] - a[2] * a[6]) * r, (a[2] * a[3] - a[0] * a[5]) * r,
             c02 * r, (a[1] * a[6] - a[0] * a[7]) * r, (a[0] * a[4] - a[1] * a[3]) * r)
-
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
-def block_penta_solve3(B, rhs, n, inv):
-    """Solve in place, 3 x 3 blocks; ``inv`` (n, 3, 3) is scratch.
-
-    The block products are written out on tuples of scalars (kept in registers)
-    and fused multiply-adds are allowed: 74 -> 45 ns per node at n = 1024 against
-    the loop form.  B is destroyed.
-    """
-    for i in range(n):
-        w = _inv3(_ld3(B, i, 2))
-        for c in range(9):
-            inv[i, c // 3, c % 3] = w[c]
-        r0 = rhs[i, 0]
-        r1 = rhs[i, 1]
-        r2 = rhs[i, 2]
-        if i + 1 < n:
-            u3 = _ld3(B, i, 3)
-            l = _mm3(_ld3(B, i + 1, 1), w)
-            _sub3(B, i + 1, 2, _mm3(l, u3))
-            if i + 2 < n:
-                u4 = _ld3(B, i, 4)
-                _sub3(B, i + 1, 3, _mm3(l, u4))
-            rhs[i + 1, 0] -= l[0] * r0 + l[1] * r1 + l[2] * r2
-            rhs[i + 1, 1] -= l[3] * r0 + l[4] * r1 + l[5] * r2
-            rhs[i + 1, 2] -= l[6] * r0 + l[7] * r1 + l[8] * r2
-            if i + 2 < n:
-                l = _mm3(_ld3(B, i + 2, 0), w)
-                _sub3(B, i + 2, 1, _mm3(l, u3))
-                _sub3(B, i + 2, 2, _mm3(l, u4))
-                rhs[i + 2, 0] -= l[0] * r0 + l[1] * r1 + l[2] * r2
-                rhs[i + 2, 1] -= l[3] * r0 + l[4] * r1 + l[5] * r2
-                rhs[i + 2, 2] -= l[6] * r0 + l[7] * r1 + l[8] * r2
-    x0 = 0.0
-    x1 = 0.0
-    x2 = 0.0   # x_(i+1)
-    y0 = 0.0
-    y1 = 0.0
-    y2 = 0.0   # x_(i+2)
-    for i in range(n - 1, -1, -1):
-        v0 = rhs[i, 0]
-        v1 = rhs[i, 1]
-        v2 = rhs[i, 2]
-        if i + 1 < n:
-            v0 -= B[i, 3, 0, 0] * x0 + B[i, 3, 0, 1] * x1 + B[i, 3, 0, 2] * x2
-            v1 -= B[i, 3, 1, 0] * x0 + B[i, 3, 1, 1] * x1 + B[i, 3, 1, 2] * x2
-            v2 -= B[i, 3, 2, 0] * x0 + B[i, 3, 2, 1] * x1 + B[i, 3, 2, 2] * x2
-        if i + 2 < n:
-            v0 -= B[i, 4, 0, 0] * y0 + B[i, 4, 0, 1] * y1 + B[i, 4, 0, 2] * y2
-            v1 -= B[i, 4, 1, 0] * y0 + B[i, 4, 1, 1] * y1 + B[i, 4, 1, 2] * y2
-            v2 -= B[i, 4, 2, 0] * y0 + B[i, 4, 2, 1] * y1 + B[i, 4, 2, 2] * y2
-        y0 = x0
-        y1 = x1
-        y2 = x2
-        x0 = inv[i, 0, 0] * v0 + inv[i, 0, 1] * v1 + inv[i, 0, 2] * v2
-        x1 = inv[i, 1, 0] * v0 + inv[i, 1, 1] * v1 + inv[i, 1, 2] * v2
-        x2 = inv[i, 2, 0] * v0 + inv[i, 2, 1] * v1 + inv[i, 2, 2] * v2
-        rhs[i, 0] = x0
-        rhs[i, 1] = x1
-        rhs[i, 2] = x2
-
 
 @njit(cache=True, error_model="numpy")
 def _mul2(a00, a01, a10, a11, b00, b01, b10, b11):
@@ -335,14 +261,16 @@ def bending_block(blk, coef, q, j, t, n):
 def bending_solve3(blk, coef, q, rhs, n, inv, upper):
     """Solve the 3-D bending system in place (block LU without pivoting).
 
-    The elimination of :func:`block_penta_solve3` with three savings: the interior
-    blocks are formed on the fly from nine numbers per row (:func:`bending_block`)
-    instead of being stored (45), the two rows below the pivot that the elimination
-    modifies are carried in registers, and in the rows scaled by their inverse
-    mobility the outermost blocks are ``q I``, which turns four of the six 3 x 3
-    products per row into scalings.  ``inv`` and ``upper`` (n, 3, 3) are scratch:
-    the inverted pivots and the modified first upper blocks, kept for the back
-    substitution.
+    The elimination of :func:`block_penta_solve2` for 3 x 3 blocks, written out on
+    tuples of scalars (kept in registers, fused multiply-adds allowed), with three
+    savings over a stored-block LU: the interior blocks are formed on the fly from
+    nine numbers per row (:func:`bending_block`) instead of being stored (45); the
+    two rows below the pivot that the elimination modifies are carried in registers;
+    and in the rows scaled by their inverse mobility the outermost blocks are ``q I``,
+    which turns four of the six 3 x 3 products per row into scalings.  ``inv`` and
+    ``upper`` (n, 3, 3) are scratch: the inverted pivots and the modified first upper
+    blocks, kept for the back substitution.  74 -> 41 ns per node at n = 1024 against
+    the stored-block loop form.
     """
     zero = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     diag = bending_block(blk, coef, q, 0, 2, n)

@@ -338,45 +338,41 @@ def tension_rows(Xs, d1, d2, d3, d4, J3, tri_l, tri_d, tri_u, tri_rhs, eta, gam,
                 dm = xs0[k, a] - xsm[k, a]
                 seg2 += dp * dp + dm * dm
             curv2 = s2[k, 0] * s2[k, 0] + s2[k, 1] * s2[k, 1] + s2[k, 2] * s2[k, 2]
-            rhs = -eta * xs_us + eta * gam * (1.0 - 0.5 * seg2 * ihh)
+            c24 = 0.0
+            c33 = 0.0
             if bend:
                 c24 = s2[k, 0] * s4[k, 0] + s2[k, 1] * s4[k, 1] + s2[k, 2] * s4[k, 2]
                 c33 = s3[k, 0] * s3[k, 0] + s3[k, 1] * s3[k, 1] + s3[k, 2] * s3[k, 2]
-                rhs -= bend7 * c24 + bend6 * c33
-            tri_l[k] = off
-            tri_u[k] = off
+            tri_rhs[k, 0] = (-eta * xs_us + eta * gam * (1.0 - 0.5 * seg2 * ihh)
+                             - (bend7 * c24 + bend6 * c33))
             tri_d[k] = -2.0 * off - iso * curv2
-            tri_rhs[k, 0] = rhs
-            tri_rhs[k, 1] = 0.0
-            tri_rhs[k, 2] = 0.0
-        return
+    else:
+        for k in range(n_in):
+            xs_us = 0.0
+            seg2 = 0.0
+            curv2 = 0.0
+            c24 = 0.0
+            c33 = 0.0
+            for a in range(d):
+                acc = 0.0
+                for b in range(d):
+                    acc += jac[k, a, b] * s1[k, b]
+                xs_us += s1[k, a] * acc
+                # penalty on the squared lengths of the two segments at node i: zero
+                # for an exactly inextensible polyline, whatever its curvature
+                dp = xsp[k, a] - xs0[k, a]
+                dm = xs0[k, a] - xsm[k, a]
+                seg2 += dp * dp + dm * dm
+                curv2 += s2[k, a] * s2[k, a]
+                if bend:
+                    c24 += s2[k, a] * s4[k, a]
+                    c33 += s3[k, a] * s3[k, a]
+            tri_rhs[k, 0] = (-eta * xs_us + eta * gam * (1.0 - 0.5 * seg2 * ihh)
+                             - (bend7 * c24 + bend6 * c33))
+            tri_d[k] = -2.0 * off - iso * curv2
     for k in range(n_in):
-        xs_us = 0.0
-        seg2 = 0.0
-        curv2 = 0.0
-        c24 = 0.0
-        c33 = 0.0
-        for a in range(d):
-            acc = 0.0
-            for b in range(d):
-                acc += jac[k, a, b] * s1[k, b]
-            xs_us += s1[k, a] * acc
-            # penalty on the squared lengths of the two segments at node i: zero
-            # for an exactly inextensible polyline, whatever its curvature
-            dp = xsp[k, a] - xs0[k, a]
-            dm = xs0[k, a] - xsm[k, a]
-            seg2 += dp * dp + dm * dm
-            curv2 += s2[k, a] * s2[k, a]
-            if bend:
-                c24 += s2[k, a] * s4[k, a]
-                c33 += s3[k, a] * s3[k, a]
-        rhs = -eta * xs_us + eta * gam * (1.0 - 0.5 * seg2 * ihh)
-        if bend:
-            rhs -= bend7 * c24 + bend6 * c33
         tri_l[k] = off
         tri_u[k] = off
-        tri_d[k] = -2.0 * off - iso * curv2
-        tri_rhs[k, 0] = rhs
         tri_rhs[k, 1] = 0.0
         tri_rhs[k, 2] = 0.0
 
