@@ -120,6 +120,7 @@ class Filament:
         par[K.P_ORDER1] = 1.0 if nm.integrator == "bdf1" else 0.0
         par[K.P_PROJTOL] = nm.length_tolerance
         par[K.P_CORRECTOR] = 1.0 if nm.tension_corrector else 0.0
+        par[K.P_SAWTOOTH] = nm.sawtooth_damping if th.bending_modulus == 0.0 else 0.0
         stored = np.zeros(2)
         for e, end in enumerate(ends):
             if end.kind == "skein":

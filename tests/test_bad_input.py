@@ -59,6 +59,7 @@ SET_CASES = [
     (PINNED_SKEIN, ['numerics.nodes="64"'], "numerics.nodes"),
     (PINNED_SKEIN, ["numerics.dt=1"], "numerics.dt"),
     (PINNED_SKEIN, ["numerics.integrator=rk4"], "numerics.integrator"),
+    (PINNED_SKEIN, ["numerics.sawtooth_damping=1.5"], "numerics.sawtooth_damping"),
     (PINNED_SKEIN, ["output.every=1e-6"], "output.every"),
     (PINNED_SKEIN, ["flow.direction=[0, 0]"], "flow.direction"),
     (PINNED_SKEIN, ["flow.direction=[1, 0, 0, 0]"], "flow.direction"),

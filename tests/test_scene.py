@@ -257,6 +257,7 @@ VALID = {
     "numerics.dt": (st.floats(1e-7, 5e-3), _get("numerics.dt")),
     "numerics.nodes": (st.integers(8, 1_000_000), _get("numerics.nodes")),
     "numerics.length_penalty": (st.floats(0.0, 0.5), _get("numerics.length_penalty")),
+    "numerics.sawtooth_damping": (st.floats(0.0, 1.0), _get("numerics.sawtooth_damping")),
     "numerics.checkpoint_every": (st.floats(0.0, 1.0), _get("numerics.checkpoint_every")),
     "output.every": (st.sampled_from([0.0]) | st.floats(1e-4, 1.0), _get("output.every")),
     "output.history_every": (st.floats(0.0, 1.0), _get("output.history_every")),

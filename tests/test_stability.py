@@ -438,21 +438,59 @@ def test_nan_guard_through_the_cli(tmp_path, monkeypatch, capsys):
     assert np.isfinite(state["lrem"]).all()
 
 
-@pytest.mark.xfail(strict=True, reason="engine: with E = 0 the segment lengths next to a held skein "
-                   "develop an odd-even (sawtooth) error that neither the collocated tension nor the "
-                   "penalty, which sees the two segments at a node together, can act on; 2.05e-2 after "
-                   "150 steps here (found by tests/test_properties.py in exploration)")
-def test_sawtooth_length_error_next_to_a_held_skein_without_bending():
+def held_skein_in_shear(**numerics):
     """Straight thread at 1 rad in shear 10 1/s, E = 0, held skein (R0 = 20 um, P = 7, m = 1)
-    at the head, free tail, N = 16, dt = 1e-4 s: the property tests' bound on the length
-    error (2e-2 for E = 0) should hold for 150 steps."""
-    f = Filament(S.synthetic_scene(
+    at the head, free tail, N = 16, dt = 1e-4 s (found by tests/test_properties.py in
+    exploration: the segment lengths next to the skein grew an odd-even pattern)."""
+    return Filament(S.synthetic_scene(
         flow={"kind": "shear", "rate": 10.0},
         thread={"radius": 1e-6, "length": 1e-4, "bending_modulus": 0.0, "shape": "straight",
                 "angle": 1.0, "head_at": [2.701511529340699e-05, 4.2073549240394825e-05, 0.0]},
         tail={"kind": "free"},
         head={"kind": "skein", "radius": 2e-5, "pinned": True,
               "peel": {"force_ratio": 7.0, "exponent": 1.0, "drag": "skein", "velocity_scale": 1e-3}},
-        numerics={"nodes": 16, "dt": 1e-4}))
-    assert f.advance(150) == "running"
-    assert f.max_length_error < 2e-2, f.max_length_error
+        numerics={"nodes": 16, "dt": 1e-4, **numerics}))
+
+
+def sawtooth_part(f):
+    """Largest high-pass part (2 c_j - c_(j-1) - c_(j+1))/4 of the segment errors c_j."""
+    seg = np.linalg.norm(np.diff(f.positions, axis=0), axis=1) / (f.length / (f.nodes - 1)) - 1.0
+    return float(np.abs(0.25 * (2.0 * seg[1:-1] - seg[:-2] - seg[2:])).max())
+
+
+def test_sawtooth_length_error_next_to_a_held_skein_without_bending():
+    """With numerics.sawtooth_damping (default 1) the property tests' bound on the length
+    error (2e-2 for E = 0) holds with margin over 150 steps (measured 5.3e-3), and what is
+    left is smooth; without it the same run reaches 2.05e-2 (the defect this damping removes)."""
+    damped = held_skein_in_shear()
+    assert damped.advance(150) == "running"
+    assert damped.max_length_error < 1e-2, damped.max_length_error
+    plain = held_skein_in_shear(sawtooth_damping=0.0)
+    assert plain.advance(150) == "running"
+    assert plain.max_length_error > 2e-2, plain.max_length_error
+    assert sawtooth_part(damped) < 0.2 * sawtooth_part(plain), (sawtooth_part(damped), sawtooth_part(plain))
+
+
+def test_sawtooth_damping_is_off_with_bending_and_inert_on_a_uniform_thread():
+    """Bending already damps the odd-even mode, so the correction is not applied (no cost);
+    on a straight thread with equal segments it adds nothing (the aligned paper cases keep
+    their 1e-13 length error: tests/test_engine.py)."""
+    bent = Filament(S.synthetic_scene(thread={"radius": 1e-6, "length": 1e-4, "bending_modulus": 1e-17,
+                                              "head_at": [5e-5, 0.0, 0.0]}))
+    assert bent.par[K.P_SAWTOOTH] == 0.0
+    h, rate = 1e-4 / 15, 1e4
+    X = np.column_stack([np.linspace(0.0, 1e-4, 16), np.zeros(16)])
+    rhs = np.zeros_like(X)
+    K.sawtooth_correction(X, h, rate, rhs, np.zeros(16))
+    assert np.abs(rhs).max() < 1e-13 * rate * h          # round-off of the segment lengths
+    # segments alternately 1 % long and short: each long one is shortened, by the full
+    # pattern (high-pass part 1e-2) at the given rate, its nodes moving towards each other
+    seg = h * (1.0 + 0.01 * (-1.0) ** np.arange(15))
+    X = np.column_stack([np.concatenate([[0.0], np.cumsum(seg)]), np.zeros(16)])
+    rhs = np.zeros_like(X)
+    K.sawtooth_correction(X, h, rate, rhs, np.zeros(16))
+    j = 6                                                 # an interior long segment
+    # closing speed: its own share 0.5 rate eps (|e_j| + |e_j|) plus its short neighbours'
+    # lengthening, 0.5 rate eps (|e_(j-1)| + |e_(j+1)|): about 2 rate eps h (eps = 1e-2)
+    assert rhs[j, 0] - rhs[j + 1, 0] == pytest.approx(2.0 * rate * 0.01 * h, rel=0.05)
+    assert np.abs(rhs.sum(axis=0)).max() < 1e-12 * rate * h   # no net motion

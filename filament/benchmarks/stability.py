@@ -23,7 +23,7 @@ from ..engine import Filament
 from ..kernels import step as K
 from ..reduced.cases import pinned_skein, pinned_thread, free_skein_thread
 from ..reduced.times import stall_length, unravel_times
-from ..scene import load_scene, parse_scene, with_settings
+from ..scene import SceneError, load_scene, parse_scene, with_settings
 
 PAPER = Path(__file__).resolve().parents[2] / "scenarios" / "paper"
 U = 1.0          # m/s, the paper's flow speed (cases A, B)
@@ -242,9 +242,100 @@ def measure_growth(nodes: int = 128, dt: float = 2.5e-5, chunks: int = 40):
 
 
 # ----------------------------------------------------------------------------- table
+def random_property_scene(rng):
+    """A scene of tests/test_properties.py's family (150 steps of a 1e-4 m thread in a
+    uniform, extension or shear flow, random ends), drawn with numpy so that the study
+    below does not need hypothesis; None for a combination the scene refuses."""
+    L0, R0 = 1e-4, 2e-5
+
+    def end():
+        kind = rng.choice(["free", "pinned", "skein", "bead"])
+        e = {"kind": str(kind)}
+        if kind in ("skein", "bead"):
+            e["radius"] = R0
+            e["pinned"] = bool(rng.integers(2))
+        if kind == "skein":
+            e["peel"] = {"force_ratio": float(rng.uniform(0.1, 100.0)),
+                         "exponent": float(rng.uniform(0.0, 1.0)), "drag": "skein",
+                         "velocity_scale": 1e-3}
+        return e
+
+    flow_kind = rng.choice(["uniform", "extension", "shear"])
+    angle = float(rng.uniform(-math.pi, math.pi))
+    if flow_kind == "uniform":
+        phi = float(rng.uniform(-math.pi, math.pi))
+        flow = {"kind": "uniform", "speed": 1e-3, "direction": [math.cos(phi), math.sin(phi), 0.0]}
+    elif flow_kind == "extension":
+        flow = {"kind": "extension", "rate": float(rng.choice([-10.0, 10.0])), "axis": 0.0}
+    else:
+        flow = {"kind": "shear", "rate": 10.0}
+    E = 0.0 if rng.integers(2) else 10.0 ** float(rng.uniform(-18.0, -16.0))
+    tail, head = end(), end()
+    held = [e["kind"] == "pinned" or e.get("pinned", False) for e in (tail, head)]
+    if all(held) and any(e["kind"] == "skein" for e in (tail, head)):
+        return None
+    thread = {"radius": 1e-6, "length": L0, "bending_modulus": E, "shape": "arc",
+              "arc_angle": float(rng.uniform(-0.3, 0.3)), "angle": angle,
+              "head_at": [0.5 * L0 * math.cos(angle), 0.5 * L0 * math.sin(angle), 0.0]}
+    try:
+        return synthetic_scene(flow=flow, thread=thread, tail=tail, head=head,
+                               numerics={"nodes": int(rng.choice([16, 24, 32])), "dt": 1e-4})
+    except SceneError:
+        return None
+
+
+def measure_sawtooth_damping(count: int = 600, seed: int = 0, steps: int = 150):
+    """Largest length error over ``steps`` of random scenes, with numerics.sawtooth_damping
+    1 (default) and 0, and how far the final shapes move (relative to the length)."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    while len(rows) < count:
+        scene = random_property_scene(rng)
+        if scene is None:
+            continue
+        runs = []
+        for damping in (0.0, 1.0):
+            f = Filament(scene)
+            if scene.thread.bending_modulus == 0.0:
+                f.par[K.P_SAWTOOTH] = damping
+            worst, status = 0.0, "running"
+            for _ in range(steps):
+                status = f.advance(1)
+                if status == "depleted":
+                    f.status = status = "running"
+                    continue
+                if status != "running":
+                    break
+                worst = max(worst, float(f.diag[K.D_LENERR]))
+            runs.append((worst, status, f.positions.copy(), f.length))
+        (e0, s0, x0, l0), (e1, s1, x1, l1) = runs
+        moved = float(np.abs(x1 - x0).max() / l0) if x0.shape == x1.shape else float("nan")
+        rows.append(dict(bending=scene.thread.bending_modulus > 0.0, off=e0, on=e1,
+                         status_off=s0, status_on=s1, moved=moved))
+    return rows
+
+
 def main(argv=None) -> int:
-    argparse.ArgumentParser(prog="filament bench stability",
-                            description=__doc__.splitlines()[0]).parse_args(argv)
+    p = argparse.ArgumentParser(prog="filament bench stability", description=__doc__.splitlines()[0])
+    p.add_argument("--sawtooth", type=int, metavar="COUNT", default=0,
+                   help="only the sawtooth-damping study over COUNT random scenes")
+    args = p.parse_args(argv)
+    if args.sawtooth:
+        rows = measure_sawtooth_damping(args.sawtooth)
+        print("| threads | scenes | worst length error, damping 0 / 1 | 95th percentile, 0 / 1 |"
+              " above 2e-2, 0 / 1 | status changed | final shape moved (median, max) |")
+        print("|---|---:|---|---|---|---|---|")
+        for bending in (False, True):
+            sel = [r for r in rows if r["bending"] == bending]
+            off = np.array([r["off"] for r in sel])
+            on = np.array([r["on"] for r in sel])
+            moved = np.array([r["moved"] for r in sel])
+            changed = [(r["status_off"], r["status_on"]) for r in sel if r["status_off"] != r["status_on"]]
+            print(f"| {'with' if bending else 'without'} bending | {len(sel)} | {off.max():.2e} / "
+                  f"{on.max():.2e} | {np.percentile(off, 95):.2e} / {np.percentile(on, 95):.2e} | "
+                  f"{int((off > 2e-2).sum())} / {int((on > 2e-2).sum())} | {changed or 'none'} | "
+                  f"{np.nanmedian(moved):.1e}, {np.nanmax(moved):.1e} |")
+        return 0
     print("| case | setting | measured | result |")
     print("|---|---|---|---|")
     for key in ("A", "C"):

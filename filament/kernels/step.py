@@ -44,7 +44,8 @@ P_ORDER1 = 16   # 1: backward Euler every step (the first-order integrator)
 P_PROJTOL = 17  # project onto |segment| = h when the length error exceeds this (0: never)
 P_CORRECTOR = 18  # 1: a second pass with the tension of the predicted shape
 P_DT_RUN = 19     # the run's step, numerics.dt (P_DT is smaller while sub-stepping)
-N_PAR = 20
+P_SAWTOOTH = 20   # numerics.sawtooth_damping (0: off; threads without bending only)
+N_PAR = 21
 
 # --- indices into the state scalars ``sc``
 S_T, S_STEPS, S_FIRST, S_SUB = 0, 1, 2, 3   # S_SUB: 1 once sub-stepping to depletion
@@ -295,6 +296,38 @@ def solve_end_tensions(kind, A, K, Vtarget, alpha, m, Tguess, Tend, Vend):
     Tend[0] = T0
     Tend[1] = T1
     return it
+
+
+@njit(cache=True, error_model="numpy")
+def sawtooth_correction(X, h, rate, rhs, work):
+    """Add to ``rhs`` the velocity that relaxes the sawtooth part of the segment lengths.
+
+    Node tensions cannot act on an odd-even pattern of segment lengths: the tangential
+    velocity uses the wide central T_s and the penalty sees the two segments at a node
+    together, so without bending an error fed in at a held end grows unchecked
+    (docs/stability.md).  With ``c_j = (|e_j|^2/h^2 - 1)/2`` (the relative length
+    error of segment j to first order), its high-pass part ``(2 c_j - c_(j-1) -
+    c_(j+1))/4`` -- a pure odd-even pattern passes whole, a smooth error only at O(h^2)
+    -- shortens or lengthens segment j at ``rate`` (1/s) by moving its two nodes along
+    it, equally and oppositely (no net motion).
+    """
+    N, d = X.shape
+    nxt = X[1:]
+    ihh = 1.0 / (h * h)
+    for j in range(N - 1):
+        acc = 0.0
+        for a in range(d):
+            dx = nxt[j, a] - X[j, a]
+            acc += dx * dx
+        work[j] = 0.5 * (acc * ihh - 1.0)
+    for j in range(N - 1):
+        cm = work[j - 1] if j > 0 else work[j]
+        cp = work[j + 1] if j < N - 2 else work[j]
+        f = 0.125 * rate * (2.0 * work[j] - cm - cp)
+        for a in range(d):
+            v = f * (nxt[j, a] - X[j, a])
+            rhs[j, a] += v
+            rhs[j + 1, a] -= v
 
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
@@ -817,6 +850,12 @@ def step(X, Xp, lrem, lremp, sends, sendsp, code, pin, par, sc, diag,
             for i in range(N):
                 for a in range(d):
                     brhs[i, a] = bdf_history(X[i, a], Xp[i, a], idt, first) + u3[i, a]
+        if par[P_SAWTOOTH] > 0.0:
+            # segment j closes at 2 rate c~_j: rate = damping / (2 dt) removes a pure sawtooth
+            # in one backward-Euler step at damping 1 (and lets BDF2 keep 0.58 of it per
+            # step); the run's dt, so that sub-steps do not stiffen it
+            sawtooth_correction(X, L_old / (N - 1), 0.5 * par[P_SAWTOOTH] / par[P_DT_RUN], brhs,
+                                tri_c)
         for e in range(2):
             ce = eff0 if e == 0 else eff1
             node = 0 if e == 0 else N - 1
