@@ -56,3 +56,35 @@ def test_render_mp4(synthetic_run, tmp_path):
 def test_render_bad_input(tmp_path, capsys):
     assert cli(["render", str(tmp_path)]) == 2
     assert "frames.pvd" in capsys.readouterr().err
+
+
+def test_render_tension_range(synthetic_run, tmp_path):
+    """--tension-range: fixed limits equal to the run's range reproduce the default image
+    exactly; each frame's own range changes the colours of a frame whose range is not
+    the run's; a malformed range is exit 2 with one line."""
+    import pyvista as pv
+
+    from filament.output.render import _tension_range, load_frames
+
+    frames = load_frames(synthetic_run)
+    run_lo, run_hi = _tension_range(frames, pv)
+    first = _tension_range(frames[:1], pv)
+    assert first != (run_lo, run_hi)     # the synthetic run's tension changes between frames
+
+    def first_image(*extra):
+        out = tmp_path / ("r" + "_".join(e.replace(",", "c") for e in extra))
+        assert cli(["render", str(synthetic_run), "--out", str(out),
+                    "--size", "320x160", "--quiet", *extra]) == 0
+        return np.asarray(Image.open(out / "frame_0000.png").convert("RGB"))
+
+    default = first_image()
+    fixed = first_image("--tension-range", f"{float(run_lo)!r},{float(run_hi)!r}")
+    own = first_image("--tension-range", "frame")
+    assert np.array_equal(default, fixed)
+    assert np.abs(default.astype(int) - own.astype(int)).max() > 50
+
+
+def test_render_bad_tension_range(synthetic_run, capsys):
+    assert cli(["render", str(synthetic_run), "--tension-range", "1,0", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: --tension-range:")

@@ -36,6 +36,10 @@ def add_arguments(p) -> None:
     p.add_argument("--size", default="1280x640", help="image size WxH in pixels")
     p.add_argument("--fps", type=float, default=10.0, help="frames per second of an animation")
     p.add_argument("--no-zoom", action="store_true", help="leave out the zoom on the head skein")
+    p.add_argument("--tension-range", default="run", metavar="run|frame|LO,HI",
+                   help="colour scale of the tension: the whole run's range (default; one scale "
+                        "for an animation), each frame's own (early frames of a growing thread "
+                        "carry little tension), or fixed limits in N")
     p.add_argument("--plots", action="store_true", help="also write L(t), R(t), tension plots")
     p.add_argument("--reduced", metavar="RUN2", help="reduced-model run whose L(t) --plots overlays")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -67,9 +71,10 @@ def _fmt_length(x: float) -> str:
 
 
 def _tension_range(frames, pv) -> tuple[float, float]:
+    """The colour limits of the tension over these frames (symmetric about 0 if it changes sign)."""
     lo, hi = np.inf, -np.inf
     for f in frames:
-        m = pv.read(f["thread"])
+        m = pv.read(f["thread"]) if isinstance(f, dict) else f
         if "tension" in m.point_data and m.n_points:
             tn = np.asarray(m.point_data["tension"])
             lo, hi = min(lo, np.nanmin(tn)), max(hi, np.nanmax(tn))
@@ -154,9 +159,15 @@ class _Scene:
         pl.renderer.ResetCameraClippingRange()
         return half_h
 
-    def frame(self, thread_file, skein_file, t: float) -> np.ndarray:
+    def frame(self, thread_file, skein_file, t: float, clim=None) -> np.ndarray:
+        """One image; ``clim`` replaces the colour limits from this frame on."""
         pv, pl = self.pv, self.pl
         thread = pv.read(thread_file)
+        if clim is not None and tuple(clim) != tuple(self.clim):
+            self.clim = clim
+            if self._bar:   # the bar follows the mapper it was made with: make it anew
+                pl.remove_scalar_bar()
+                self._bar = False
         skeins = pv.read(skein_file) if skein_file else pv.PolyData()
         half_h = self._draw(0, thread, skeins, 0.004)
         L = float(thread.field_data["L"][0]) if "L" in thread.field_data else float("nan")
@@ -174,15 +185,27 @@ class _Scene:
         self.pl.close()
 
 
-def render_frames(run: Path, frames: list[dict], size=(1280, 640), zoom=True, progress=None):
-    """Yield an RGB image (H, W, 3) per frame."""
+def render_frames(run: Path, frames: list[dict], size=(1280, 640), zoom=True, progress=None,
+                  tension_range="run"):
+    """Yield an RGB image (H, W, 3) per frame.
+
+    ``tension_range``: "run" (one colour scale for all frames), "frame" (each frame's
+    own) or a pair (lo, hi) in N.
+    """
     pv = _setup_offscreen()
     # no skein panel for a run without skeins (it would stay empty)
     zoom = zoom and any(f.get("skeins") and pv.read(f["skeins"]).n_points for f in frames[:1])
-    scene = _Scene(pv, size, _tension_range(frames, pv), zoom)
+    if tension_range == "run":
+        clim = _tension_range(frames, pv)
+    elif tension_range == "frame":
+        clim = _tension_range(frames[:1], pv)
+    else:
+        clim = tuple(float(v) for v in tension_range)
+    scene = _Scene(pv, size, clim, zoom)
     try:
         for f in frames:
-            yield scene.frame(f["thread"], f.get("skeins"), f["t"])
+            own = _tension_range([f], pv) if tension_range == "frame" else None
+            yield scene.frame(f["thread"], f.get("skeins"), f["t"], own)
             if progress is not None:
                 progress.update(1)
     finally:
@@ -211,6 +234,16 @@ def main(args) -> int:
     except (ValueError, AssertionError):
         print(f"error: --size: expected WxH, got {args.size!r}", file=sys.stderr)
         return 2
+    tension_range = args.tension_range
+    if tension_range not in ("run", "frame"):
+        try:
+            lo, hi = (float(v) for v in tension_range.split(","))
+            assert np.isfinite(lo) and np.isfinite(hi) and hi > lo
+        except (ValueError, AssertionError):
+            print(f"error: --tension-range: expected run, frame or LO,HI with LO < HI, "
+                  f"got {args.tension_range!r}", file=sys.stderr)
+            return 2
+        tension_range = (lo, hi)
     out = Path(args.out) if args.out else run / "render"
     out.mkdir(parents=True, exist_ok=True)
     frames = load_frames(run)[:: args.every]
@@ -230,7 +263,7 @@ def main(args) -> int:
     bar = _progress(len(frames), args.quiet)
     images = []
     try:
-        for k, img in enumerate(render_frames(run, frames, size, not args.no_zoom, bar)):
+        for k, img in enumerate(render_frames(run, frames, size, not args.no_zoom, bar, tension_range)):
             if args.format == "png":
                 from PIL import Image
 
