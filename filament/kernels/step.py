@@ -525,7 +525,8 @@ def interior_bending_blocks(Xs, d1, T, Ts, wvel, blk, coef, brhs, c0, ke, E, del
                     B[k, t, 2, 2] = cm + c4 * mzz
                 continue
             # an interior row times the inverse mobility M^-1 = (I - g s s) / (1+2d),
-            # g = (1-2d) / (2 |s|^2) (the two eigenvalues of M sum to 2)
+            # g = (1-2d) / (2 |s|^2): Sherman-Morrison, with (1+2d) + (1-2d) = 2 the
+            # tangential eigenvalue of M
             g = anis / (2.0 * nrm2)
             ig = 1.0 / iso
             gxx = ig * (1.0 - g * sx * sx)
