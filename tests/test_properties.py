@@ -28,56 +28,21 @@ import numpy as np
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+from filament.benchmarks.stability import property_scene_data
 from filament.engine import Filament
 from filament.kernels import step as K
 from filament.scene import SceneError, parse_scene
 
-R_THREAD = 1e-6
-L0 = 1e-4
-R0 = 2e-5     # smaller than L0, so a skein never overlaps a pinned other end
+R_THREAD = 1e-6   # the thread radius of property_scene_data's family
 STEPS = 150
 
 
 @st.composite
-def ends(draw):
-    kind = draw(st.sampled_from(["free", "pinned", "skein", "bead"]))
-    end = {"kind": kind}
-    if kind in ("skein", "bead"):
-        end["radius"] = R0
-        end["pinned"] = draw(st.booleans())
-    if kind == "skein":
-        end["peel"] = {"force_ratio": draw(st.floats(0.1, 100.0)),
-                       "exponent": draw(st.floats(0.0, 1.0)),
-                       "drag": "skein", "velocity_scale": 1e-3}
-    return end
-
-
-@st.composite
 def scenes(draw):
-    flow_kind = draw(st.sampled_from(["uniform", "extension", "shear"]))
-    angle = draw(st.floats(-math.pi, math.pi))
-    if flow_kind == "uniform":
-        phi = draw(st.floats(-math.pi, math.pi))
-        flow = {"kind": "uniform", "speed": 1e-3, "direction": [math.cos(phi), math.sin(phi), 0.0]}
-    elif flow_kind == "extension":
-        flow = {"kind": "extension", "rate": draw(st.sampled_from([-10.0, 10.0])), "axis": 0.0}
-    else:
-        flow = {"kind": "shear", "rate": 10.0}
-    E = draw(st.sampled_from([0.0, None]))
-    if E is None:
-        E = 10.0 ** draw(st.floats(-18.0, -16.0))
-    thread = {"radius": R_THREAD, "length": L0, "bending_modulus": E, "shape": "arc",
-              "arc_angle": draw(st.floats(-0.3, 0.3)), "angle": angle,
-              "head_at": [0.5 * L0 * math.cos(angle), 0.5 * L0 * math.sin(angle), 0.0]}
-    tail, head = draw(ends()), draw(ends())
-    held = [e["kind"] == "pinned" or e.get("pinned", False) for e in (tail, head)]
-    skein = [e["kind"] == "skein" for e in (tail, head)]
-    assume(not (all(held) and any(skein)))   # known blow-up, see the module docstring
-    data = {"name": "property", "model": "filament", "fluid": {"viscosity": 1e-3},
-            "flow": flow, "thread": thread, "tail": tail, "head": head,
-            "run": {"t_end": 1.0, "stop": "t_end"},
-            "numerics": {"nodes": draw(st.sampled_from([16, 24, 32])), "dt": 1e-4},
-            "output": {"dir": "out/property", "every": 0.0}}
+    data = property_scene_data(lambda options: draw(st.sampled_from(options)),
+                               lambda lo, hi: draw(st.floats(lo, hi)),
+                               lambda: draw(st.booleans()))
+    assume(data is not None)   # known blow-up, see the module docstring
     return data
 
 

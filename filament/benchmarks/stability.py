@@ -242,44 +242,65 @@ def measure_growth(nodes: int = 128, dt: float = 2.5e-5, chunks: int = 40):
 
 
 # ----------------------------------------------------------------------------- table
-def random_property_scene(rng):
-    """A scene of tests/test_properties.py's family (150 steps of a 1e-4 m thread in a
-    uniform, extension or shear flow, random ends), drawn with numpy so that the study
-    below does not need hypothesis; None for a combination the scene refuses."""
-    L0, R0 = 1e-4, 2e-5
+def property_scene_data(pick, uniform, coin):
+    """The scene family of tests/test_properties.py, as a scene dict (None if excluded).
+
+    A 1e-4 m thread with a small random arc in a uniform, extension or shear flow,
+    random ends (free / pinned / skein, held or not / bead), E = 0 or 1e-18..1e-16 N m^2,
+    16-32 nodes, dt = 1e-4 s.  The draws come from the callables ``pick(options)``,
+    ``uniform(lo, hi)`` and ``coin()``: hypothesis strategies in the property test,
+    numpy in the sawtooth study below.  Excluded (None): a held skein with a held other
+    end (the thread must buckle; tests/test_stability.py).
+    """
+    L0, R0 = 1e-4, 2e-5   # R0 < L0: a skein never overlaps a pinned other end
 
     def end():
-        kind = rng.choice(["free", "pinned", "skein", "bead"])
-        e = {"kind": str(kind)}
+        kind = pick(["free", "pinned", "skein", "bead"])
+        e = {"kind": kind}
         if kind in ("skein", "bead"):
             e["radius"] = R0
-            e["pinned"] = bool(rng.integers(2))
+            e["pinned"] = coin()
         if kind == "skein":
-            e["peel"] = {"force_ratio": float(rng.uniform(0.1, 100.0)),
-                         "exponent": float(rng.uniform(0.0, 1.0)), "drag": "skein",
-                         "velocity_scale": 1e-3}
+            e["peel"] = {"force_ratio": uniform(0.1, 100.0), "exponent": uniform(0.0, 1.0),
+                         "drag": "skein", "velocity_scale": 1e-3}
         return e
 
-    flow_kind = rng.choice(["uniform", "extension", "shear"])
-    angle = float(rng.uniform(-math.pi, math.pi))
+    flow_kind = pick(["uniform", "extension", "shear"])
+    angle = uniform(-math.pi, math.pi)
     if flow_kind == "uniform":
-        phi = float(rng.uniform(-math.pi, math.pi))
+        phi = uniform(-math.pi, math.pi)
         flow = {"kind": "uniform", "speed": 1e-3, "direction": [math.cos(phi), math.sin(phi), 0.0]}
     elif flow_kind == "extension":
-        flow = {"kind": "extension", "rate": float(rng.choice([-10.0, 10.0])), "axis": 0.0}
+        flow = {"kind": "extension", "rate": pick([-10.0, 10.0]), "axis": 0.0}
     else:
         flow = {"kind": "shear", "rate": 10.0}
-    E = 0.0 if rng.integers(2) else 10.0 ** float(rng.uniform(-18.0, -16.0))
+    E = pick([0.0, None])
+    if E is None:
+        E = 10.0 ** uniform(-18.0, -16.0)
+    thread = {"radius": 1e-6, "length": L0, "bending_modulus": E, "shape": "arc",
+              "arc_angle": uniform(-0.3, 0.3), "angle": angle,
+              "head_at": [0.5 * L0 * math.cos(angle), 0.5 * L0 * math.sin(angle), 0.0]}
     tail, head = end(), end()
     held = [e["kind"] == "pinned" or e.get("pinned", False) for e in (tail, head)]
     if all(held) and any(e["kind"] == "skein" for e in (tail, head)):
         return None
-    thread = {"radius": 1e-6, "length": L0, "bending_modulus": E, "shape": "arc",
-              "arc_angle": float(rng.uniform(-0.3, 0.3)), "angle": angle,
-              "head_at": [0.5 * L0 * math.cos(angle), 0.5 * L0 * math.sin(angle), 0.0]}
+    return {"name": "property", "model": "filament", "fluid": {"viscosity": 1e-3},
+            "flow": flow, "thread": thread, "tail": tail, "head": head,
+            "run": {"t_end": 1.0, "stop": "t_end"},
+            "numerics": {"nodes": pick([16, 24, 32]), "dt": 1e-4},
+            "output": {"dir": "out/property", "every": 0.0}}
+
+
+def random_property_scene(rng):
+    """A scene of :func:`property_scene_data`'s family drawn with numpy (no hypothesis
+    needed); None for an excluded combination or one the scene refuses."""
+    data = property_scene_data(lambda options: options[int(rng.integers(len(options)))],
+                               lambda lo, hi: float(rng.uniform(lo, hi)),
+                               lambda: bool(rng.integers(2)))
+    if data is None:
+        return None
     try:
-        return synthetic_scene(flow=flow, thread=thread, tail=tail, head=head,
-                               numerics={"nodes": int(rng.choice([16, 24, 32])), "dt": 1e-4})
+        return parse_scene(data)
     except SceneError:
         return None
 
