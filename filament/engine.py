@@ -115,11 +115,6 @@ def resample_points(points: np.ndarray, nodes: int, length: float) -> np.ndarray
 def check_scene(scene: Scene) -> None:
     """Refusals specific to the full model, before any file is written."""
     if scene.threads:
-        for effect in scene.hydrodynamics.effects():
-            # each thread's step sees only its own spheres and its own thread
-            raise SceneError(f"hydrodynamics.{effect}", "is not yet available with several threads "
-                             "([[threads]]) in the full model: each thread would feel only its own "
-                             "flow (set it to false, or run the threads one at a time)")
         from .multi import check_scene as check_threads
 
         check_threads(scene)
@@ -380,6 +375,13 @@ class Filament:
             self.message = (f"the error tolerance numerics.rtol = {self.par[KL.P_RTOL]:g} needs a step "
                             f"below numerics.dt_min = {self.par[KL.P_DTMIN]:g} s at t = {t:.6g} s, "
                             f"forced by {what}; lower dt_min or loosen rtol; last good state kept")
+        elif diag[KL.D_BADQTY] == KL.BAD_INTERACTION:
+            self.status = "blowup"
+            self.message = (f"the threads' flows on each other did not settle within the step at "
+                            f"t = {t:.6g} s (still changing by {diag[KL.D_BADVAL]:.2g} of their size "
+                            "after the coupling's passes): threads this close act on each other as "
+                            "strongly as the fluid's drag on each; start them further apart, or run "
+                            "without [hydrodynamics]; last good state kept")
         elif diag[KL.D_BADQTY] == KL.BAD_STEP:
             defect = float(diag[KL.D_BADVAL])
             # the linearisation error grows like the square of the step's displacement

@@ -10,7 +10,9 @@ largest error of the threads.
 :func:`simulate` is the run: ``history.csv`` with a ``thread`` column, frames with the
 blocks of every thread named after it in one ``frames.pvd``
 (:class:`filament.output.vtk.ThreadFrameSeries`), checkpoints, and a summary with the
-results of each thread.  The threads do not interact.
+results of each thread.  With ``[hydrodynamics]`` the threads act on each other (every
+thread feels the others' nonlocal flow and spheres, :mod:`filament.kernels.interactions`),
+and every thread takes the same steps; without, they do not interact.
 """
 from __future__ import annotations
 
@@ -59,6 +61,13 @@ class ThreadSet:
         self.scene = scene
         self.names = scene.thread_names
         self.threads = [Filament(scene.thread_scene(i)) for i in range(len(scene.threads))]
+        #: the threads act on each other (an effect of [hydrodynamics] with two threads or more)
+        self.interacting = bool(scene.hydrodynamics.effects()) and len(self.threads) > 1
+        if self.interacting:
+            for fil in self.threads:
+                N, d = fil.state.X.shape
+                fil._work = KL.allocate_work(N, d, nonlocal_sbt=fil.nonlocal_sbt, others=True)
+                fil.par[KL.P_OTHERS] = 1.0
         self.adaptive = self.threads[0].adaptive
         self.dt = scene.numerics.dt
         first = self.threads[0]
@@ -101,7 +110,10 @@ class ThreadSet:
             taken = self.steps - before
             if st == KL.ST_OK and taken < steps:
                 st, _, k = KT.advance_adaptive_threads(np.inf, int(steps) - taken, *self._args(),
-                                                       self._status)
+                                                       self._status, self.interacting)
+        elif self.interacting:
+            st, _, k = KT.advance_interacting_threads(np.inf, int(steps), *self._args(),
+                                                      self.freeze, self._status)
         else:
             st, _, k = KT.advance_threads(np.inf, int(steps), *self._args(), self.freeze)
         return self._after(st, k)
@@ -113,7 +125,10 @@ class ThreadSet:
             st, k = self._start_adaptive()
             if st == KL.ST_OK and self.t < t_stop:
                 st, _, k = KT.advance_adaptive_threads(float(t_stop), int(max_steps), *self._args(),
-                                                       self._status)
+                                                       self._status, self.interacting)
+        elif self.interacting:
+            st, _, k = KT.advance_interacting_threads(float(t_stop), int(max_steps), *self._args(),
+                                                      self.freeze, self._status)
         else:
             st, _, k = KT.advance_threads(float(t_stop), int(max_steps), *self._args(),
                                           self.freeze)
@@ -136,7 +151,8 @@ class ThreadSet:
         st, k = KL.ST_OK, -1
         par = self.threads[0].par
         for _ in range(16):
-            st, _, k = KT.advance_adaptive_threads(np.inf, 2, *self._args(), self._status)
+            st, _, k = KT.advance_adaptive_threads(np.inf, 2, *self._args(), self._status,
+                                                   self.interacting)
             if st != KL.ST_OK or self.steps < 2:
                 return st, k
             err = 0.0
@@ -205,6 +221,9 @@ class ThreadSet:
         for k, fil in enumerate(self.threads):
             for key, v in fil.state_dict().items():
                 out[f"{k}/{key}"] = v
+            if self.interacting:
+                # the records of its spheres, which the other threads' next step extrapolates
+                out[f"{k}/spheres"] = fil._work.ot_sph.copy()
         return out
 
     def load_state_dict(self, state: dict) -> None:
@@ -213,7 +232,9 @@ class ThreadSet:
         for k, fil in enumerate(self.threads):
             prefix = f"{k}/"
             fil.load_state_dict({key[len(prefix):]: v for key, v in state.items()
-                                 if key.startswith(prefix)})
+                                 if key.startswith(prefix) and key != f"{k}/spheres"})
+            if self.interacting:
+                fil._work.ot_sph[...] = state[f"{k}/spheres"]
         # the events up to this state count as reported
         self._seen_depletions = {(k, e) for k, fil in enumerate(self.threads) for e in range(2)
                                  if math.isfinite(fil.diag[KL.D_TDEP0 + e])}

@@ -932,8 +932,12 @@ _TABLE_RULES: dict[type, Callable[[dict, str], None]] = {FlowTime: _check_flow_t
 OTHER_COMMAND_TABLES = ("ensemble",)
 
 
-def parse_scene(data: dict, source: str = "", base_dir: Path | None = None) -> Scene:
-    """Validate a scene given as nested dictionaries (the parsed TOML)."""
+def parse_scene(data: dict, source: str = "", base_dir: Path | None = None, *,
+                _thread_entry: bool = False) -> Scene:
+    """Validate a scene given as nested dictionaries (the parsed TOML).
+
+    ``_thread_entry``: one ``[[threads]]`` entry's scene, whose checks that concern every
+    thread together are made once for the scene (:func:`_parse_threads`)."""
     if isinstance(data, dict) and "threads" in data:
         return _parse_threads(data, source, base_dir)
     top = _Section(data, "")
@@ -953,7 +957,7 @@ def parse_scene(data: dict, source: str = "", base_dir: Path | None = None) -> S
     top.finish()
     parts["numerics"] = _resolve_steps(parts["numerics"], parts["run"])
     scene = Scene(**parts, source=source, raw=data)
-    _check_consistency(scene)
+    _check_consistency(scene, thread_entry=_thread_entry)
     return scene
 
 
@@ -1051,7 +1055,7 @@ def _parse_threads(data: dict, source: str, base_dir: Path | None) -> Scene:
             raise SceneError(f"{path}.thread", "is required but missing (give [thread] for every "
                                                "thread, or a thread table in each entry)")
         try:
-            scene = parse_scene(one, source=source, base_dir=base_dir)
+            scene = parse_scene(one, source=source, base_dir=base_dir, _thread_entry=True)
         except SceneError as exc:
             top = re.sub(r"\[\d+\]$", "", exc.field.split(".")[0])
             if top in THREAD_TABLES:
@@ -1069,10 +1073,10 @@ def _parse_threads(data: dict, source: str, base_dir: Path | None) -> Scene:
         raise SceneError("output.format", "must be \"vtp\" for a scene of several threads (its "
                                           "frames are one multiblock per time, frames.pvd + "
                                           f"frames/*.vtm), got {scene.output.format!r}")
-    if scene.hydrodynamics.nonlocal_sbt:
-        raise SceneError("hydrodynamics.nonlocal", "is not yet available for a scene of several "
-                                                   "threads (each would miss the others' flow; "
-                                                   "set it to false, or run one thread)")
+    if scene.hydrodynamics.skein_flow and not any(e.tail.has_sphere or e.head.has_sphere
+                                                  for e in scene.threads):
+        raise SceneError("hydrodynamics.skein_flow", "needs a sphere on some thread (tail.kind or "
+                         "head.kind = skein or bead), got none")
     return scene
 
 
@@ -1287,11 +1291,11 @@ def _end_positions(th: Thread) -> tuple[np.ndarray, np.ndarray]:
     return head - chord * t, head
 
 
-def _check_consistency(scene: Scene) -> None:
+def _check_consistency(scene: Scene, thread_entry: bool = False) -> None:
     th = scene.thread
     tail, head = scene.tail, scene.head
     hd = scene.hydrodynamics
-    if hd.skein_flow and not (tail.has_sphere or head.has_sphere):
+    if hd.skein_flow and not (tail.has_sphere or head.has_sphere) and not thread_entry:
         raise SceneError("hydrodynamics.skein_flow", "needs a sphere on the thread (tail.kind or "
                          "head.kind = skein or bead), got none")
     eps = th.radius / th.length
@@ -1566,7 +1570,10 @@ def reference_markdown() -> str:
               "`(for threads[i], 'name')` when the value is the default's.", "",
               "The threads share the fluid, the flow, `[run]`, `[numerics]` (one time step for",
               "all; error control takes the largest error of the threads), `[output]` and",
-              "`[hydrodynamics]`, and do not interact. The run stops at `run.t_end`, or with",
+              "`[hydrodynamics]`. Without effects in `[hydrodynamics]` they do not interact; with",
+              "`nonlocal` every thread also feels the others' force density (their Stokeslets), with",
+              "`skein_flow` every sphere's flow, and every thread takes the same steps",
+              "(docs/hydrodynamics.md). The run stops at `run.t_end`, or with",
               "`run.stop = \"depleted\"` when every thread's skeins are depleted (each thread then",
               "needs a skein); a thread whose skeins are all depleted keeps its last state while",
               "the others go on. The frames are `frames.pvd` + one multiblock `frames/*.vtm` per",

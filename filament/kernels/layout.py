@@ -33,7 +33,8 @@ P_RTOL, P_ATOL, P_DTMIN, P_DTMAX = 18, 19, 20, 21
 P_SKEIN_FLOW = 22   # 1: every sphere's disturbance flow acts on the thread (hydrodynamics.skein_flow)
 P_NONLOCAL = 23  # 1: the nonlocal slender-body operator (hydrodynamics.nonlocal)
 P_NL_REG = 24    # its regularisation length, m (filament.kernels.nonlocal_sbt.REGULARISATION r)
-N_PAR = 25
+P_OTHERS = 25    # 1: the other threads' flow (Work.ot_u) is added to the nodes' (kernels/interactions.py)
+N_PAR = 26
 
 # --- indices into the state scalars ``State.sc``
 S_T, S_STEPS, S_FIRST, S_SUB = 0, 1, 2, 3   # S_SUB: 1 once sub-stepping to depletion
@@ -57,6 +58,7 @@ ST_OK, ST_DEPLETED, ST_BLOWUP, ST_ILLPOSED, ST_SINGULAR = 0, 1, 2, 3, 4
 
 # quantities named in a blow-up diagnostic (D_BADQTY)
 BAD_TENSION, BAD_PEEL, BAD_POSITION, BAD_STEP = 1.0, 2.0, 3.0, 4.0
+BAD_INTERACTION = 5.0   # the threads' flows on each other did not settle within a step
 
 #: right-hand-side columns of the coupled system: the particular solution and the
 #: responses to unit peel speeds at the tail and the head
@@ -66,7 +68,8 @@ Model = namedtuple("Model", "par fam fpar tpar W sigma")
 State = namedtuple("State", "X Xp Xpp tau taup V Vp lrem lremp lrempp sends sendsp code pin sc diag")
 Work = namedtuple("Work", "Xs d1 d2 d3 d4 pts3 u3 J3 seg tang stiff wstar hist blk rhs aug "
                           "Xnew tau_new Xdot wvel T_out end_out ends stencil "
-                          "nl_x nl_t nl_f nl_fp nl_v nl_off nl_h")
+                          "nl_x nl_t nl_f nl_fp nl_v nl_off nl_h "
+                          "ot_u ot_prev ot_x ot_tgt ot_f ot_fp ot_h ot_sph")
 
 #: per-step end scalars of the step, ``Work.ends`` (their slots are E_*; N_ENDS are used)
 ENDS_SLOTS = 96
@@ -94,14 +97,24 @@ E_KFREE = 90
 STATE_FIELDS = State._fields
 
 
-def allocate_work(N: int, d: int, nonlocal_sbt: bool = False) -> Work:
+#: ``Work.ot_sph[level, end, slot]``: a thread's spheres as the other threads see them
+#: (kernels/interactions.py); levels: the last step's, the one before, the extrapolation
+SPH_LATEST, SPH_BEFORE, SPH_NOW = 0, 1, 2
+#: slots: centre (3), radius, slip (3), strain (9, row by row)
+OT_C, OT_R, OT_SLIP, OT_STRAIN, OT_SLOTS = 0, 3, 4, 7, 16
+
+
+def allocate_work(N: int, d: int, nonlocal_sbt: bool = False, others: bool = False) -> Work:
     """Scratch for a thread of ``N`` nodes in ``d`` dimensions (nothing else is allocated).
 
     ``nonlocal_sbt``: the nonlocal operator's scratch (points, tangents, the extrapolated
     force and the force of the step before, the operator's output; one thread's offsets and
-    spacing), empty without the effect."""
+    spacing), empty without the effect.  ``others``: the scratch of a thread that feels the
+    other threads of its scene and acts on them (their flow at its nodes; its points,
+    targets, force density and spheres as a source), empty otherwise."""
     b = d + 1
     nn = N if nonlocal_sbt else 0
+    no = N if others else 0
     return Work(
         Xs=np.zeros((N, d)), d1=np.zeros((N, d)), d2=np.zeros((N, d)), d3=np.zeros((N, d)),
         d4=np.zeros((N, d)), pts3=np.zeros((N, 3)), u3=np.zeros((N, 3)), J3=np.zeros((N, 3, 3)),
@@ -113,4 +126,7 @@ def allocate_work(N: int, d: int, nonlocal_sbt: bool = False) -> Work:
         nl_x=np.zeros((nn, 3)), nl_t=np.zeros((nn, 3)), nl_f=np.zeros((nn, 3)),
         nl_fp=np.zeros((nn, 3)), nl_v=np.zeros((nn, 3)),
         nl_off=np.array([0, nn], np.int64), nl_h=np.zeros(1),
+        ot_u=np.zeros((no, 3)), ot_prev=np.zeros((no, 3)), ot_x=np.zeros((no, 3)), ot_tgt=np.zeros((no, 3)),
+        ot_f=np.zeros((no, 3)), ot_fp=np.zeros((no, 3)), ot_h=np.zeros(1),
+        ot_sph=np.zeros((3, 2, OT_SLOTS)),
     )

@@ -20,7 +20,7 @@ from numba import njit
 from ..laws import peel_speed_scalar
 from .bdf import bdf_update
 from .layout import (E_DEPL, E_KIND, E_LNEXT, E_PRESCRIBED, E_TDEP, E_VFIX, END_FREE, END_SKEIN,
-                     END_SKEIN_PINNED, P_M, P_STORED, S_STEPS, S_T)
+                     END_SKEIN_PINNED, P_M, P_ORDER1, P_STORED, S_FIRST, S_STEPS, S_T)
 
 #: a threshold end (m = 0) stalls when its drive exceeds the threshold alpha by less
 #: than this fraction of alpha, and a stalled one restarts only above twice that:
@@ -253,3 +253,16 @@ def stored_thread_update(par, st, es, V, first, dt, dt_prev, w):
             continue
         es[E_LNEXT + e] = lnew
     return pos_first
+
+
+@njit(cache=True, error_model="numpy")
+def backward_euler_step(par, st):
+    """Whether this step is BDF1: the first after a start or an end-condition change,
+    every step of the first-order integrator, and the steps next to a depletion."""
+    first = st.sc[S_FIRST] > 0.0 or par[P_ORDER1] > 0.0
+    if not first:
+        for e in range(2):
+            if is_skein(st.code[e]) and near_depletion(st.code[e], par[P_M + e], st.lrem[e],
+                                                       st.lremp[e]):
+                first = True
+    return first

@@ -40,16 +40,17 @@ from .flow import evaluate_flow_at
 from .layout import (BAD_PEEL, BAD_POSITION, BAD_STEP, BAD_TENSION, D_BADNODE, D_BADQTY,
                      D_BADVAL, D_CLAMPS, D_DEFECT, D_EXPLICIT, D_LENERR, D_MAXLENERR, D_MAXT,
                      D_MINT, D_PIVOT, D_T50, D_TDEP0, END_BEAD, END_FREE, P_ALPHA, P_DT, P_E,
-                     P_L0, P_LMAX, P_M, P_MU, P_NEGTOL, P_NONLOCAL, P_ORDER1, P_R, P_R0,
+                     P_L0, P_LMAX, P_M, P_MU, P_NEGTOL, P_NONLOCAL, P_ORDER1, P_OTHERS, P_R, P_R0,
                      P_SKEIN_FLOW, P_STORED, S_DTPREV, S_DTPREV2, S_FIRST, S_STEPS, S_SUB, S_T,
                      ST_BLOWUP, ST_DEPLETED, ST_ILLPOSED, ST_OK, ST_SINGULAR, E_A, E_ALPHA, E_B,
                      E_C0, E_DEPL, E_ETA, E_FIRST, E_HA, E_HB, E_HNEW, E_KFREE, E_KIND, E_LNEXT,
                      E_MEXP, E_NEXPL, E_PEEL, E_PRESCRIBED, E_R, E_TCORR, E_TDEP, E_V, E_VEXPL, E_VFIX,
                      E_VSTAR, E_W, E_ZETA, N_ENDS)
 from .motion import node_rows
+from .interactions import add_other_threads_flow
 from .nonlocal_flow import add_nonlocal_flow
 from .sphere_flow import add_sphere_flows
-from .skein import (depletion_power, end_speeds, explicit_peel_speed, extrapolate_stored,
+from .skein import (backward_euler_step, depletion_power, end_speeds, explicit_peel_speed, extrapolate_stored,
                     follows_linearised_law, is_skein, near_depletion, stored_thread_update)
 
 #: a step whose segments come out longer or shorter than h by more than this is
@@ -234,6 +235,9 @@ def solve_step(model, st, wk):
             # the spheres' own flow, added to the flow at the nodes (explicit); after the
             # thread's, since a free sphere's row takes the imposed flow at its centre only
             add_sphere_flows(model, st, wk, st.sc[S_T] + dt, first, ea, eb, eta, h_op)
+        if par[P_OTHERS] > 0.0:
+            # the other threads' flow at this thread's nodes, explicit (kernels/interactions.py)
+            add_other_threads_flow(st, wk)
         # ---- 3. the coupled system, solved for the peel speeds' three columns
         assemble(model, st, wk, c0, eta, iso, anis, h_op, h_c, h_t, h_h)
         smallest = solve_coupled(wk, st.code, N, par[P_E])
@@ -292,19 +296,6 @@ def blowup(diag, quantity, node):
         diag[D_BADNODE] = node
     diag[D_BADQTY] = quantity
     return ST_BLOWUP
-
-
-@njit(cache=True, error_model="numpy")
-def backward_euler_step(par, st):
-    """Whether this step is BDF1: the first after a start or an end-condition change,
-    every step of the first-order integrator, and the steps next to a depletion."""
-    first = st.sc[S_FIRST] > 0.0 or par[P_ORDER1] > 0.0
-    if not first:
-        for e in range(2):
-            if is_skein(st.code[e]) and near_depletion(st.code[e], par[P_M + e], st.lrem[e],
-                                                       st.lremp[e]):
-                first = True
-    return first
 
 
 @njit(cache=True, error_model="numpy")
@@ -766,8 +757,8 @@ def advance(t_stop, max_steps, model, st, wk):
 def _drop_stale_caches():
     import sys
 
-    from . import (banded, bdf, constraint, control, derivatives, disturbance, ends, flow, layout,
-                   motion, nonlocal_flow, nonlocal_sbt, skein, sphere_flow)
+    from . import (banded, bdf, constraint, control, derivatives, disturbance, ends, flow,
+                   interactions, layout, motion, nonlocal_flow, nonlocal_sbt, skein, sphere_flow)
     from .. import laws
     from .cache import drop_stale_caches
     # the multi-thread kernels inline this step too; they are named by their file only
@@ -776,8 +767,8 @@ def _drop_stale_caches():
     from types import SimpleNamespace
     threads = SimpleNamespace(__file__=str(Path(__file__).with_name("threads.py")))
     drop_stale_caches([sys.modules[__name__], banded, bdf, constraint, control, derivatives,
-                       disturbance, ends, flow, layout, motion, nonlocal_flow, nonlocal_sbt, skein,
-                       sphere_flow, laws, threads])
+                       disturbance, ends, flow, interactions, layout, motion, nonlocal_flow,
+                       nonlocal_sbt, skein, sphere_flow, laws, threads])
 
 
 _drop_stale_caches()

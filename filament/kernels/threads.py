@@ -13,6 +13,12 @@ thread count never triggers a compile).
   the error norm is the largest of the threads' norms
   (:func:`filament.kernels.control.error_norm`), a rejected step is retried by all.
 
+With ``[hydrodynamics]`` the threads act on each other (:mod:`.interactions`):
+:func:`advance_interacting_threads` takes fixed steps with every thread on the same step,
+the other threads' flow exchanged before each (the last steps before a depletion are
+sub-stepped for all threads at once), and :func:`advance_adaptive_threads` exchanges
+it before each tried step.
+
 ``running[k] = 0`` freezes thread k (a thread whose skeins are all depleted, when the
 run stops at depletion): it keeps its last state while the others go on.  Both kernels
 report whether a skein ran out (the caller records the event from the thread's
@@ -28,13 +34,18 @@ from numba import njit
 from numba.typed import List
 
 from .control import LIMIT_POSITIONS, error_norm, pi_step_factor, rejected_step_factor
-from .layout import (E_HNEW, END_SKEIN, END_SKEIN_PINNED, P_DT, P_DTMAX, P_DTMIN, S_DTNEXT,
-                     S_LIMIT, S_REJECTED, S_T, ST_BLOWUP, ST_DEPLETED, ST_OK)
-from .step import commit_step, solve_step, whole_step
+from .interactions import (COUPLING_REFUSE, COUPLING_STALL, COUPLING_TOL, MAX_COUPLING_PASSES, exchange_flows,
+                           record_spheres, shift_sphere_records)
+from .layout import (BAD_INTERACTION, D_BADQTY, D_BADVAL, E_HNEW, END_SKEIN, END_SKEIN_PINNED, P_DT, P_DTMAX, P_DTMIN, P_M, P_NONLOCAL,
+                     P_SKEIN_FLOW, S_DTNEXT, S_FIRST, S_LIMIT, S_REJECTED, S_STEPS, S_SUB, S_T,
+                     SPH_LATEST, ST_BLOWUP, ST_DEPLETED, ST_OK)
+from .nonlocal_flow import step_ratio_limit
+from .skein import depletion_power
+from .step import SUB_TRIGGER, SUBSTEPS, commit_step, solve_step, whole_step
 
-# slots of the shared clock
-C_T, C_STEPS, C_DTNEXT, C_ERRPREV, C_REJECTED, C_DTLO, C_DTHI, C_LIMIT, C_DTPREV = range(9)
-N_CLOCK = 9
+# slots of the shared clock (C_SUB: 1 while the interacting threads sub-step together)
+C_T, C_STEPS, C_DTNEXT, C_ERRPREV, C_REJECTED, C_DTLO, C_DTHI, C_LIMIT, C_DTPREV, C_SUB = range(10)
+N_CLOCK = 10
 
 
 @njit(cache=True, error_model="numpy")
@@ -107,13 +118,15 @@ def _any_running(running):
 
 
 @njit(cache=True, error_model="numpy")
-def advance_adaptive_threads(t_stop, max_steps, models, states, works, running, clock, status):
+def advance_adaptive_threads(t_stop, max_steps, models, states, works, running, clock, status,
+                             interacting):
     """Accepted steps, one dt for all running threads, until ``t >= t_stop`` (the last
     one may pass it), ``max_steps`` steps, a depletion or a failure.
 
     The controller is that of :func:`filament.kernels.control.advance_adaptive` on the
     largest error norm of the threads; ``status[k]`` holds each thread's status of the
-    step being tried.  Returns (status, steps, thread) as :func:`advance_threads`; a
+    step being tried; ``interacting``: the threads' flows are exchanged before each try
+    (:func:`solve_all`).  Returns (status, steps, thread) as :func:`advance_threads`; a
     step below ``numerics.dt_min`` ends with ST_BLOWUP naming the thread that forced it
     (its ``S_LIMIT`` says by what, its ``S_DTNEXT`` the step it asked for).
     """
@@ -126,17 +139,9 @@ def advance_adaptive_threads(t_stop, max_steps, models, states, works, running, 
         return ST_OK, done, -1
     while done < max_steps and clock[C_T] < t_stop:
         dt = min(max(clock[C_DTNEXT], dtmin), dtmax)
-        failed = -1
         for k in range(n):
-            status[k] = ST_OK
-            if running[k] == 0:
-                continue
             models[k].par[P_DT] = dt
-            s = solve_step(models[k], states[k], works[k])
-            status[k] = s
-            if s != ST_OK and s != ST_DEPLETED:
-                failed = k
-                break
+        failed = solve_all(models, states, works, running, status, interacting)
         if failed >= 0:
             if dt <= dtmin:
                 return status[failed], done, failed
@@ -173,17 +178,12 @@ def advance_adaptive_threads(t_stop, max_steps, models, states, works, running, 
             st.sc[S_LIMIT] = limit
             st.sc[S_DTNEXT] = clock[C_DTNEXT]
             return ST_BLOWUP, done, worst   # the tolerance needs a step below dt_min
-        event = False
+        event = commit_all(models, states, works, running, status, interacting)
         t_new = clock[C_T]
         for k in range(n):
-            if running[k] == 0:
-                continue
-            st = states[k]
-            commit_step(models[k], st, works[k], status[k])
-            st.sc[S_REJECTED] = clock[C_REJECTED]
-            if status[k] == ST_DEPLETED:
-                event = True
-            t_new = st.sc[S_T]
+            if running[k] != 0:
+                states[k].sc[S_REJECTED] = clock[C_REJECTED]
+                t_new = states[k].sc[S_T]
         done += 1
         clock[C_STEPS] += 1.0
         clock[C_T] = t_new
@@ -194,9 +194,198 @@ def advance_adaptive_threads(t_stop, max_steps, models, states, works, running, 
             fac = 1.0    # the history is being built: keep the first step
         else:
             fac = pi_step_factor(err, clock[C_ERRPREV])
+            if par0[P_NONLOCAL] > 0.0:
+                # the explicit nonlocal operator bounds the step ratio (as for one thread)
+                fac = min(fac, max(1.0, _step_ratio_limit(models, states, works, running)))
             clock[C_ERRPREV] = err
         clock[C_DTNEXT] = min(max(dt * fac, dtmin), dtmax)
         if event:
+            return ST_DEPLETED, done, -1
+    return ST_OK, done, -1
+
+
+@njit(cache=True, error_model="numpy")
+def _step_ratio_limit(models, states, works, running):
+    lim = math.inf
+    for k in range(len(models)):
+        if running[k] != 0:
+            N = states[k].X.shape[0]
+            lim = min(lim, step_ratio_limit(models[k].par, works[k].ends[E_HNEW] * (N - 1), N))
+    return lim
+
+
+@njit(cache=True, error_model="numpy")
+def _solve_each(models, states, works, running, status):
+    for k in range(len(models)):
+        status[k] = ST_OK
+        if running[k] == 0:
+            continue
+        s = solve_step(models[k], states[k], works[k])
+        status[k] = s
+        if s != ST_OK and s != ST_DEPLETED:
+            return k
+    return -1
+
+
+@njit(cache=True, error_model="numpy")
+def solve_all(models, states, works, running, status, interacting):
+    """The step of every running thread, into their workspaces (their states unchanged);
+    ``status[k]`` each thread's status.  Returns the first failing thread, or -1.
+
+    ``interacting``: the other threads' flow is exchanged first, from the extrapolated
+    sources, then iterated to convergence with the sources of each solution
+    (kernels/interactions.py); a coupling that does not settle fails the step
+    (ST_BLOWUP, BAD_INTERACTION, on the thread whose flow changed most)."""
+    if interacting:
+        exchange_flows(models, states, works, running, False)
+    failed = _solve_each(models, states, works, running, status)
+    if failed >= 0 or not interacting:
+        return failed
+    before = math.inf
+    change = 0.0
+    for _ in range(MAX_COUPLING_PASSES + 1):
+        change = exchange_flows(models, states, works, running, True)
+        if change <= COUPLING_TOL:
+            return -1
+        if change > COUPLING_STALL * before:
+            break     # no longer contracting: the solves' own discrete choices dither
+        before = change
+        failed = _solve_each(models, states, works, running, status)
+        if failed >= 0:
+            return failed
+    if change <= COUPLING_REFUSE:
+        return -1
+    for k in range(len(models)):
+        if running[k] != 0:
+            diag = states[k].diag
+            diag[D_BADQTY] = BAD_INTERACTION
+            diag[D_BADVAL] = change
+            status[k] = ST_BLOWUP
+            return k
+    return -1
+
+
+@njit(cache=True, error_model="numpy")
+def commit_all(models, states, works, running, status, interacting):
+    """Commit every running thread's solved step (with the other threads' flows: its
+    spheres' record first); True when a skein ran out."""
+    event = False
+    for k in range(len(models)):
+        if running[k] == 0:
+            continue
+        if interacting and models[k].par[P_SKEIN_FLOW] > 0.0:
+            shift_sphere_records(works[k])
+            record_spheres(models[k], states[k], works[k], SPH_LATEST)
+        commit_step(models[k], states[k], works[k], status[k])
+        if status[k] == ST_DEPLETED:
+            event = True
+    return event
+
+
+@njit(cache=True, error_model="numpy")
+def _shared_substeps(models, states, running, clock):
+    """Whether the next grid step is sub-stepped for every thread: some thread is within
+    SUB_TRIGGER steps of a depletion (the rule of :func:`filament.kernels.step.whole_step`,
+    on steps of dt/SUBSTEPS once sub-stepping) or still sub-steps towards one.  Entering,
+    every thread's next step is BDF1 (the history's spacing changes)."""
+    scale = SUBSTEPS if clock[C_SUB] > 0.0 else 1.0
+    wanted = False
+    for k in range(len(models)):
+        if running[k] == 0:
+            continue
+        st = states[k]
+        par = models[k].par
+        sc = st.sc
+        if sc[S_SUB] == 0.0 and sc[S_STEPS] >= 2.0:
+            for e in range(2):
+                pw = depletion_power(st.code[e], par[P_M + e])
+                if pw > 0.0 and st.lrem[e] > 0.0:
+                    qn = st.lrem[e] ** (1.0 / pw)
+                    qp = st.lremp[e] ** (1.0 / pw)
+                    if qp > qn and qn <= SUB_TRIGGER * scale * (qp - qn):
+                        sc[S_SUB] = 1.0
+        if sc[S_SUB] > 0.0:
+            wanted = True
+    if wanted and clock[C_SUB] == 0.0:
+        clock[C_SUB] = 1.0
+        for k in range(len(models)):
+            if running[k] != 0:
+                states[k].sc[S_FIRST] = 1.0
+    return wanted
+
+
+@njit(cache=True, error_model="numpy")
+def _leave_substeps(models, states, running, clock):
+    """A thread with no skein left to deplete stops asking for sub-steps; when none asks,
+    whole steps again (each thread's next step BDF1)."""
+    still = False
+    for k in range(len(models)):
+        st = states[k]
+        if st.sc[S_SUB] == 0.0:
+            continue
+        left = False
+        for e in range(2):
+            if depletion_power(st.code[e], models[k].par[P_M + e]) > 0.0 and st.lrem[e] > 0.0:
+                left = True
+        if left and running[k] != 0:
+            still = True
+        else:
+            st.sc[S_SUB] = 0.0
+    if clock[C_SUB] > 0.0 and not still:
+        clock[C_SUB] = 0.0
+        for k in range(len(models)):
+            if running[k] != 0:
+                states[k].sc[S_FIRST] = 1.0
+
+
+@njit(cache=True, error_model="numpy")
+def advance_interacting_threads(t_stop, max_steps, models, states, works, running, clock, freeze,
+                                status):
+    """Grid steps of the running threads, all on the same step and with the other threads'
+    flows exchanged before each, until ``t >= t_stop`` (within dt/2), ``max_steps`` steps,
+    a depletion or a failure.
+
+    Near a depletion every thread takes the grid step as SUBSTEPS steps together
+    (:func:`_shared_substeps`).  A failure leaves every thread at its last good step (or
+    sub-step).  ``freeze``: a thread whose skeins are all depleted stops there.  Returns
+    (status, steps, thread) as :func:`advance_threads`; ST_DEPLETED after the grid step
+    in which a skein ran out."""
+    n = len(models)
+    dt = models[0].par[P_DT]
+    done = 0
+    while done < max_steps and clock[C_T] < t_stop - 0.5 * dt and _any_running(running):
+        substeps = SUBSTEPS if _shared_substeps(models, states, running, clock) else 1
+        for k in range(n):
+            models[k].par[P_DT] = dt / substeps
+        t0 = clock[C_T]
+        n0 = clock[C_STEPS]
+        depleted = False
+        failed = -1
+        for _ in range(substeps):
+            failed = solve_all(models, states, works, running, status, True)
+            if failed >= 0:
+                break
+            if commit_all(models, states, works, running, status, True):
+                depleted = True
+        for k in range(n):
+            models[k].par[P_DT] = dt
+            if running[k] != 0:
+                if failed >= 0:
+                    states[k].sc[S_STEPS] = n0   # the last whole step; S_T the last good one
+                else:
+                    states[k].sc[S_T] = t0 + dt
+                    states[k].sc[S_STEPS] = n0 + 1.0
+        if failed >= 0:
+            return status[failed], done, failed
+        _leave_substeps(models, states, running, clock)
+        done += 1
+        clock[C_STEPS] = n0 + 1.0
+        clock[C_T] = t0 + dt
+        if depleted:
+            if freeze != 0:
+                for k in range(n):
+                    if running[k] != 0 and all_depleted(states[k]):
+                        running[k] = 0
             return ST_DEPLETED, done, -1
     return ST_OK, done, -1
 

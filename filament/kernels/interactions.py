@@ -1,0 +1,305 @@
+"""The threads of one scene acting on each other (``[[threads]]`` with ``[hydrodynamics]``).
+
+With several threads, each thread's effects reach the others:
+
+* ``hydrodynamics.nonlocal``: thread j's force density is a line of Stokeslets, so at a
+  point x of another thread the fluid moves with
+  ``-1/(8 pi mu) int_j (I + Rh Rh) f_j(s') / |R|_reg ds'``, ``R = x - x_j(s')``: the
+  cross-thread terms of the Tornberg-Shelley operator (kernels/nonlocal_sbt.py), the
+  trapezoidal rule over thread j's nodes, with the same regularised ``1/|R|`` as the
+  thread's own operator (two threads of a planar scene can cross);
+* ``hydrodynamics.skein_flow``: every sphere of thread j adds its exact disturbance
+  (kernels/disturbance.py) at the other threads' points.
+
+Each thread's own effects are in its step as for a thread alone (kernels/nonlocal_flow.py,
+kernels/sphere_flow.py).  The other threads' flow is explicit, like the own: before every
+step, :func:`exchange_flows` puts the sources of every running thread at t^(n+1) --
+its points and force density extrapolated from its last two states with the step's BDF
+weights, its spheres (centre, radius, slip, strain) extrapolated from the records of its
+last two steps (:func:`record_spheres`) -- and sums their flow at each other thread's
+points into ``Work.ot_u``; the step adds it to the flow at the nodes that move with the
+fluid (interior nodes, free ends, and free spheres, whose point is the sphere's centre).
+A held end does not move.  As for a thread alone the coupling is one-way for the spheres'
+own force balance beyond that: a sphere moves with the flow at its centre, with no Faxen
+correction.
+
+The other threads' flow is coupled by a fixed-point iteration within the step: the step is
+solved with the extrapolated sources (second order in dt), then again with the sources of
+that solution, until the flow they give changes by less than ``COUPLING_TOL`` of its size
+(at most ``MAX_COUPLING_PASSES`` solves more; where the solves' own discrete choices make
+it dither instead, it stops there and accepts a change below ``COUPLING_REFUSE``).
+Converged, the coupling is implicit.  Why
+not the extrapolation alone: two threads side by side reduce each other's drag, a mode on
+which the explicit term has the eigenvalue ``-m`` (``m ~ 2 ln(L/d) / |c|`` for two parallel
+threads of length L at distance d, ``c = ln(eps^2 e)``), and SBDF2's extrapolation of such a
+term is stable only for ``m < 1/3`` (the recursion ``e^(n+1) = -m (2 e^n - e^(n-1))``),
+which parallel threads pass once ``L/d`` exceeds a few tens; the iteration converges for
+``m < 1``, i.e. down to threads almost touching.  A step whose coupling does not settle
+stops the run (BAD_INTERACTION).
+
+The run's first step has no history: its first solve has the threads' own effects only.
+The second step takes the sources at t^n.  A thread frozen at its depletion
+(``running = 0``) no longer acts on the others.
+"""
+import math
+
+import numpy as np
+from numba import njit
+
+from ..laws import slenderness, thread_drag
+from .bdf import bdf_coefficients
+from .disturbance import add_sphere_disturbance
+from .layout import (E_HNEW, E_KIND, E_SPH, END_BEAD, END_FREE, END_SKEIN, OT_C, OT_R, OT_SLIP,
+                     OT_SLOTS, OT_STRAIN, P_DT, P_E, P_MU, P_NL_REG, P_NONLOCAL, P_R,
+                     P_SKEIN_FLOW, S_DTPREV, S_STEPS, SPH_BEFORE, SPH_LATEST, SPH_NOW)
+from .nonlocal_flow import thread_force, thread_length
+from .skein import backward_euler_step
+from .sphere_flow import sphere_radius_new
+
+#: the other threads' flow at a thread's points has settled when a solve changes it by
+#: less than this fraction of its largest value ...
+COUPLING_TOL = 1e-6
+#: ... within this many solves after the first;
+MAX_COUPLING_PASSES = 12
+#: the iteration stops early when a pass shrinks the change by less than this factor
+#: (the solves' discrete choices -- a second linearisation, a backward-Euler retry -- can
+#: make it dither at a level set by the step: measured 4e-3 of the flow, a 2-cycle, on
+#: two held skeins 100 um apart at dt = 1e-4 s) ...
+COUPLING_STALL = 0.7
+#: ... and a step whose coupling still changes by more than this is refused
+COUPLING_REFUSE = 1e-2
+
+
+@njit(cache=True, error_model="numpy")
+def source_coefficients(model, st):
+    """The BDF extrapolation weights ``(first, ea, eb)`` of this thread's next step, as its
+    step chooses them."""
+    par = model.par
+    first = backward_euler_step(par, st)
+    dt = par[P_DT]
+    dt_prev = st.sc[S_DTPREV] if st.sc[S_DTPREV] > 0.0 else dt
+    _, _, _, ea, eb = bdf_coefficients(dt, dt_prev, first)
+    return first, ea, eb
+
+
+@njit(cache=True, error_model="numpy")
+def thread_sources(model, st, wk, from_solution):
+    """This thread's points ``ot_x``, force density ``ot_f``, spacing ``ot_h`` and spheres
+    ``ot_sph[SPH_NOW]`` at t^(n+1); its targets ``ot_tgt`` (its points, with a free
+    sphere's end at the sphere's centre).
+
+    ``from_solution``: from the step just solved (``Xnew``, ``tau_new``, the spheres of that
+    solve), else extrapolated from the state and the sphere records."""
+    par = model.par
+    N, d = st.X.shape
+    E = par[P_E]
+    mu = par[P_MU]
+    r = par[P_R]
+    first, ea, eb = source_coefficients(model, st)
+    steps = st.sc[S_STEPS]
+    if from_solution:
+        h = wk.ends[E_HNEW]
+        for i in range(N):
+            for a in range(3):
+                wk.ot_x[i, a] = wk.Xnew[i, a] if a < d else 0.0
+        if par[P_NONLOCAL] > 0.0:
+            L = h * (N - 1)
+            thread_force(wk.Xnew, wk.tau_new, thread_drag(mu, slenderness(r, L)), E, h,
+                         wk.stencil, wk.ot_f)
+        if par[P_SKEIN_FLOW] > 0.0:
+            record_spheres(model, st, wk, SPH_NOW)
+    else:
+        L = thread_length(par, st.lrem)
+        h = L / (N - 1)
+        one_level = first or steps < 2.0
+        if not one_level:
+            h = ea * h - eb * thread_length(par, st.lremp) / (N - 1)
+        for i in range(N):
+            for a in range(3):
+                if a >= d:
+                    wk.ot_x[i, a] = 0.0
+                elif one_level:
+                    wk.ot_x[i, a] = st.X[i, a]
+                else:
+                    wk.ot_x[i, a] = ea * st.X[i, a] - eb * st.Xp[i, a]
+        if par[P_NONLOCAL] > 0.0:
+            thread_force(st.X, st.tau, thread_drag(mu, slenderness(r, L)), E, L / (N - 1),
+                         wk.stencil, wk.ot_f)
+            if not one_level:
+                Lp = thread_length(par, st.lremp)
+                thread_force(st.Xp, st.taup, thread_drag(mu, slenderness(r, Lp)), E,
+                             Lp / (N - 1), wk.stencil, wk.ot_fp)
+                for i in range(N):
+                    for a in range(3):
+                        wk.ot_f[i, a] = ea * wk.ot_f[i, a] - eb * wk.ot_fp[i, a]
+        if par[P_SKEIN_FLOW] > 0.0:
+            sph = wk.ot_sph
+            for e in range(2):
+                if st.code[e] == END_FREE:
+                    # no sphere (any more: the record of the step that depleted it has one)
+                    for k in range(OT_SLOTS):
+                        sph[SPH_NOW, e, k] = 0.0
+                    continue
+                for k in range(OT_SLOTS):
+                    if steps < 1.0:
+                        sph[SPH_NOW, e, k] = 0.0    # no sphere record yet: no source
+                    elif one_level:
+                        sph[SPH_NOW, e, k] = sph[SPH_LATEST, e, k]
+                    else:
+                        sph[SPH_NOW, e, k] = ea * sph[SPH_LATEST, e, k] - eb * sph[SPH_BEFORE, e, k]
+                if steps >= 2.0 and not one_level and (sph[SPH_LATEST, e, OT_R] <= 0.0
+                                                       or sph[SPH_BEFORE, e, OT_R] <= 0.0):
+                    sph[SPH_NOW, e, OT_R] = 0.0   # a sphere that ran out stays out
+    wk.ot_h[0] = h
+    for i in range(N):
+        for a in range(3):
+            wk.ot_tgt[i, a] = wk.ot_x[i, a]
+    if par[P_SKEIN_FLOW] > 0.0:
+        for e in range(2):
+            i = 0 if e == 0 else N - 1
+            if is_free_sphere(st.code[e]) and wk.ot_sph[SPH_NOW, e, OT_R] > 0.0:
+                for a in range(3):
+                    wk.ot_tgt[i, a] = wk.ot_sph[SPH_NOW, e, OT_C + a]
+
+
+@njit(cache=True, error_model="numpy")
+def is_free_sphere(code):
+    return code == END_SKEIN or code == END_BEAD
+
+
+@njit(cache=True, error_model="numpy")
+def record_spheres(model, st, wk, level):
+    """``ot_sph[level]``: the centre, radius, slip and strain of this thread's spheres in the
+    step just solved (the spheres' scratch that kernels/sphere_flow.py left in the end
+    slots; radius 0 where there is no sphere)."""
+    par = model.par
+    es = wk.ends
+    sph = es[E_SPH:E_SPH + 42]
+    out = wk.ot_sph[level]
+    for e in range(2):
+        R = sphere_radius_new(par, es, st.code[e], e)
+        for k in range(OT_SLOTS):
+            out[e, k] = 0.0
+        if R <= 0.0:
+            continue
+        out[e, OT_R] = R
+        tr = (sph[12 + 9 * e] + sph[12 + 9 * e + 4] + sph[12 + 9 * e + 8]) / 3.0
+        for a in range(3):
+            out[e, OT_C + a] = sph[3 * e + a]
+            out[e, OT_SLIP + a] = sph[30 + 3 * e + a] - sph[6 + 3 * e + a]
+            for b in range(3):
+                gab = sph[12 + 9 * e + 3 * a + b]
+                gba = sph[12 + 9 * e + 3 * b + a]
+                out[e, OT_STRAIN + 3 * a + b] = 0.5 * (gab + gba) - (tr if a == b else 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def shift_sphere_records(wk):
+    """The last step's record becomes the one before."""
+    sph = wk.ot_sph
+    for e in range(2):
+        for k in range(OT_SLOTS):
+            sph[SPH_BEFORE, e, k] = sph[SPH_LATEST, e, k]
+
+
+@njit(cache=True, fastmath={"contract"}, error_model="numpy")
+def add_line_stokeslets(targets, points, forces, h, reg, scale, out):
+    """``out[i] += scale * sum_m w_m (I + Rh Rh) f_m / sqrt(|R|^2 + reg^2)``, ``R = targets[i]
+    - points[m]``, trapezoidal weights ``w`` of spacing h (h/2 at the two end nodes)."""
+    M = points.shape[0]
+    reg2 = reg * reg
+    for i in range(targets.shape[0]):
+        x0, x1, x2 = targets[i, 0], targets[i, 1], targets[i, 2]
+        acc0 = 0.0
+        acc1 = 0.0
+        acc2 = 0.0
+        for m in range(M):
+            w = h if (m != 0 and m != M - 1) else 0.5 * h
+            r0 = x0 - points[m, 0]
+            r1 = x1 - points[m, 1]
+            r2 = x2 - points[m, 2]
+            d2 = r0 * r0 + r1 * r1 + r2 * r2
+            ir = w / math.sqrt(d2 + reg2)
+            f0, f1, f2 = forces[m, 0], forces[m, 1], forces[m, 2]
+            # Rh Rh f; at R = 0 (two threads crossing at a node) its direction is undefined
+            # and the regularised kernel keeps only I
+            rf = (r0 * f0 + r1 * f1 + r2 * f2) / d2 if d2 > 0.0 else 0.0
+            acc0 += ir * (f0 + rf * r0)
+            acc1 += ir * (f1 + rf * r1)
+            acc2 += ir * (f2 + rf * r2)
+        out[i, 0] += scale * acc0
+        out[i, 1] += scale * acc1
+        out[i, 2] += scale * acc2
+
+
+@njit(cache=True, error_model="numpy")
+def add_source_flow(model_j, wk_j, targets, out, spin, slip, strain):
+    """The flow of thread j's sources (``thread_sources``) at ``targets``, added to ``out``."""
+    par = model_j.par
+    if par[P_NONLOCAL] > 0.0:
+        add_line_stokeslets(targets, wk_j.ot_x, wk_j.ot_f, wk_j.ot_h[0], par[P_NL_REG],
+                            -1.0 / (8.0 * math.pi * par[P_MU]), out)
+    if par[P_SKEIN_FLOW] > 0.0:
+        sph = wk_j.ot_sph
+        for e in range(2):
+            R = sph[SPH_NOW, e, OT_R]
+            if R <= 0.0:
+                continue
+            for a in range(3):
+                slip[a] = sph[SPH_NOW, e, OT_SLIP + a]
+                for b in range(3):
+                    strain[a, b] = sph[SPH_NOW, e, OT_STRAIN + 3 * a + b]
+            add_sphere_disturbance(targets, sph[SPH_NOW, e, OT_C:OT_C + 3], R, slip, strain, spin,
+                                   out)
+
+
+@njit(cache=True, error_model="numpy")
+def exchange_flows(models, states, works, running, from_solution):
+    """``works[k].ot_u``: the flow of every other running thread's sources at thread k's
+    targets, for every running thread k (see the module docstring).  Returns how much it
+    changed: the largest change over the largest value, over all threads."""
+    n = len(models)
+    for j in range(n):
+        if running[j] != 0:
+            thread_sources(models[j], states[j], works[j], from_solution)
+    spin = np.zeros(3)
+    slip = np.zeros(3)
+    strain = np.zeros((3, 3))
+    change = 0.0
+    size = 0.0
+    for k in range(n):
+        if running[k] == 0:
+            continue
+        u = works[k].ot_u
+        prev = works[k].ot_prev
+        for i in range(u.shape[0]):
+            for a in range(3):
+                prev[i, a] = u[i, a]
+                u[i, a] = 0.0
+        for j in range(n):
+            if j == k or running[j] == 0:
+                continue
+            add_source_flow(models[j], works[j], works[k].ot_tgt, u, spin, slip, strain)
+        for i in range(u.shape[0]):
+            for a in range(3):
+                change = max(change, abs(u[i, a] - prev[i, a]))
+                size = max(size, abs(u[i, a]))
+    if size == 0.0:
+        return 0.0
+    return change / size
+
+
+@njit(cache=True, error_model="numpy")
+def add_other_threads_flow(st, wk):
+    """``wk.u3 += wk.ot_u`` at the nodes that move with the fluid: interior nodes, free
+    ends and free spheres (a held end does not move)."""
+    N = st.X.shape[0]
+    for i in range(1, N - 1):
+        for a in range(3):
+            wk.u3[i, a] += wk.ot_u[i, a]
+    for e in range(2):
+        kind = int(wk.ends[E_KIND + e])
+        if kind == END_FREE or is_free_sphere(kind):
+            i = 0 if e == 0 else N - 1
+            for a in range(3):
+                wk.u3[i, a] += wk.ot_u[i, a]
