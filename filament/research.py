@@ -410,6 +410,10 @@ def add_arguments(p) -> None:
                        "and both: t50/t_dep table and L(t) figure")
     from .hydro_study import add_arguments as hydro_arguments
     hydro_arguments(h)
+    nb = sub.add_parser("neighbours", help="a thread with a copy of itself beside it, at several "
+                        "distances, with local drag and each [hydrodynamics] effect: t50 table and figure")
+    from .neighbour_study import add_arguments as neighbour_arguments
+    neighbour_arguments(nb)
     for q in (a, f):
         q.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
         q.add_argument("--out", required=True)
@@ -422,6 +426,9 @@ def main(args) -> int:
     if args.study == "hydrodynamics":
         from .hydro_study import main as hydro_main
         return hydro_main(args)
+    if args.study == "neighbours":
+        from .neighbour_study import main as neighbour_main
+        return neighbour_main(args)
     scene = one_thread(load_scene(args.scene, args.set), f"filament research {args.study}")
     if getattr(args, "jobs", 1) < 1:
         raise SceneError("--jobs", f"must be at least 1, got {args.jobs}")

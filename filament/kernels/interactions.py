@@ -6,8 +6,12 @@ With several threads, each thread's effects reach the others:
   point x of another thread the fluid moves with
   ``-1/(8 pi mu) int_j (I + Rh Rh) f_j(s') / |R|_reg ds'``, ``R = x - x_j(s')``: the
   cross-thread terms of the Tornberg-Shelley operator (kernels/nonlocal_sbt.py), the
-  trapezoidal rule over thread j's nodes, with the same regularised ``1/|R|`` as the
-  thread's own operator (two threads of a planar scene can cross);
+  regularised as ``I/rho + R R^T/rho^3``, ``rho = sqrt(|R|^2 + reg^2)`` with the
+  thread's own regularisation length (two threads of a planar scene can cross), over
+  thread j's polyline with ``f`` linear on each segment: the trapezoidal rule on the
+  segments far from the point, exact integrals on the near ones
+  (:func:`add_line_stokeslets`), so that a thread closer to another than their node
+  spacing feels the other's true near field;
 * ``hydrodynamics.skein_flow``: every sphere of thread j adds its exact disturbance
   (kernels/disturbance.py) at the other threads' points.
 
@@ -84,7 +88,7 @@ def source_coefficients(model, st):
 
 @njit(cache=True, error_model="numpy")
 def thread_sources(model, st, wk, from_solution):
-    """This thread's points ``ot_x``, force density ``ot_f``, spacing ``ot_h`` and spheres
+    """This thread's points ``ot_x``, force density ``ot_f`` and spheres
     ``ot_sph[SPH_NOW]`` at t^(n+1); its targets ``ot_tgt`` (its points, with a free
     sphere's end at the sphere's centre).
 
@@ -110,10 +114,7 @@ def thread_sources(model, st, wk, from_solution):
             record_spheres(model, st, wk, SPH_NOW)
     else:
         L = thread_length(par, st.lrem)
-        h = L / (N - 1)
         one_level = first or steps < 2.0
-        if not one_level:
-            h = ea * h - eb * thread_length(par, st.lremp) / (N - 1)
         for i in range(N):
             for a in range(3):
                 if a >= d:
@@ -150,7 +151,6 @@ def thread_sources(model, st, wk, from_solution):
                 if steps >= 2.0 and not one_level and (sph[SPH_LATEST, e, OT_R] <= 0.0
                                                        or sph[SPH_BEFORE, e, OT_R] <= 0.0):
                     sph[SPH_NOW, e, OT_R] = 0.0   # a sphere that ran out stays out
-    wk.ot_h[0] = h
     for i in range(N):
         for a in range(3):
             wk.ot_tgt[i, a] = wk.ot_x[i, a]
@@ -203,9 +203,16 @@ def shift_sphere_records(wk):
 
 
 @njit(cache=True, fastmath={"contract"}, error_model="numpy")
-def add_line_stokeslets(targets, points, forces, h, reg, scale, out):
-    """``out[i] += scale * sum_m w_m (I + Rh Rh) f_m / sqrt(|R|^2 + reg^2)``, ``R = targets[i]
-    - points[m]``, trapezoidal weights ``w`` of spacing h (h/2 at the two end nodes)."""
+def add_line_stokeslets(targets, points, forces, reg, scale, out):
+    """``out[i] += scale * int (I/rho + R R^T/rho^3) f ds`` over the polyline ``points``
+    with ``f`` linear on each segment between its node values, ``R = targets[i] - x(s)``,
+    ``rho = sqrt(|R|^2 + reg^2)``.
+
+    A segment whose midpoint is more than NEAR_SEGMENTS of its lengths from the target
+    is integrated by Simpson's rule (its integrand is smooth there; the polyline and the
+    linear f make the whole sum second order in the spacing); a nearer one exactly (:func:`_segment_integral`), so a target closer to the line
+    than its node spacing -- two threads side by side on a coarse grid -- gets the line's
+    true near field instead of the nearest node's h/d."""
     M = points.shape[0]
     reg2 = reg * reg
     for i in range(targets.shape[0]):
@@ -213,23 +220,99 @@ def add_line_stokeslets(targets, points, forces, h, reg, scale, out):
         acc0 = 0.0
         acc1 = 0.0
         acc2 = 0.0
-        for m in range(M):
-            w = h if (m != 0 and m != M - 1) else 0.5 * h
-            r0 = x0 - points[m, 0]
-            r1 = x1 - points[m, 1]
-            r2 = x2 - points[m, 2]
-            d2 = r0 * r0 + r1 * r1 + r2 * r2
-            ir = w / math.sqrt(d2 + reg2)
-            f0, f1, f2 = forces[m, 0], forces[m, 1], forces[m, 2]
-            # Rh Rh f; at R = 0 (two threads crossing at a node) its direction is undefined
-            # and the regularised kernel keeps only I
-            rf = (r0 * f0 + r1 * f1 + r2 * f2) / d2 if d2 > 0.0 else 0.0
-            acc0 += ir * (f0 + rf * r0)
-            acc1 += ir * (f1 + rf * r1)
-            acc2 += ir * (f2 + rf * r2)
+        for m in range(M - 1):
+            s0 = points[m + 1, 0] - points[m, 0]
+            s1 = points[m + 1, 1] - points[m, 1]
+            s2 = points[m + 1, 2] - points[m, 2]
+            ell = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
+            m0 = x0 - 0.5 * (points[m, 0] + points[m + 1, 0])
+            m1 = x1 - 0.5 * (points[m, 1] + points[m + 1, 1])
+            m2 = x2 - 0.5 * (points[m, 2] + points[m + 1, 2])
+            if m0 * m0 + m1 * m1 + m2 * m2 > (NEAR_SEGMENTS * ell) ** 2:
+                # Simpson's rule on the segment (the ends and the midpoint, f linear)
+                for q in range(3):
+                    wq = (4.0 if q == 1 else 1.0) * ell / 6.0
+                    if q == 1:
+                        r0, r1, r2 = m0, m1, m2
+                        f0 = 0.5 * (forces[m, 0] + forces[m + 1, 0])
+                        f1 = 0.5 * (forces[m, 1] + forces[m + 1, 1])
+                        f2 = 0.5 * (forces[m, 2] + forces[m + 1, 2])
+                    else:
+                        k = m + q // 2
+                        r0 = x0 - points[k, 0]
+                        r1 = x1 - points[k, 1]
+                        r2 = x2 - points[k, 2]
+                        f0, f1, f2 = forces[k, 0], forces[k, 1], forces[k, 2]
+                    ir = 1.0 / math.sqrt(r0 * r0 + r1 * r1 + r2 * r2 + reg2)
+                    w = wq * ir
+                    rf = (r0 * f0 + r1 * f1 + r2 * f2) * ir * ir
+                    acc0 += w * (f0 + rf * r0)
+                    acc1 += w * (f1 + rf * r1)
+                    acc2 += w * (f2 + rf * r2)
+            else:
+                v0, v1, v2 = _segment_integral(x0, x1, x2, points, forces, m, ell, reg2)
+                acc0 += v0
+                acc1 += v1
+                acc2 += v2
         out[i, 0] += scale * acc0
         out[i, 1] += scale * acc1
         out[i, 2] += scale * acc2
+
+
+#: segments nearer than this many of their lengths are integrated exactly
+NEAR_SEGMENTS = 4.0
+
+
+@njit(cache=True, error_model="numpy")
+def _segment_integral(x0, x1, x2, points, forces, m, ell, reg2):
+    """``int_0^ell (I/rho + R R^T/rho^3) f(sig) dsig`` on segment m exactly: the segment is
+    ``p + sig t``, ``f = fa + sig g`` linear between its end values, ``R = r - sig t`` with
+    ``r = x - p``; with ``u = sig - b`` (``b = r.t``) ``rho^2 = u^2 + q^2``,
+    ``q^2 = |r|^2 - b^2 + reg^2``, and the moments ``int sig^k / rho`` (k = 0, 1) and
+    ``int sig^k / rho^3`` (k = 0..3) are elementary."""
+    t0 = (points[m + 1, 0] - points[m, 0]) / ell
+    t1 = (points[m + 1, 1] - points[m, 1]) / ell
+    t2 = (points[m + 1, 2] - points[m, 2]) / ell
+    r0 = x0 - points[m, 0]
+    r1 = x1 - points[m, 1]
+    r2 = x2 - points[m, 2]
+    fa0, fa1, fa2 = forces[m, 0], forces[m, 1], forces[m, 2]
+    g0 = (forces[m + 1, 0] - fa0) / ell
+    g1 = (forces[m + 1, 1] - fa1) / ell
+    g2 = (forces[m + 1, 2] - fa2) / ell
+    b = r0 * t0 + r1 * t1 + r2 * t2
+    rr = r0 * r0 + r1 * r1 + r2 * r2
+    q2 = max(rr - b * b, 0.0) + reg2
+    ua = -b
+    ub = ell - b
+    rho_a = math.sqrt(ua * ua + q2)
+    rho_b = math.sqrt(ub * ub + q2)
+    # antiderivatives in u, differenced between the ends
+    q = math.sqrt(q2)
+    asinh_d = math.asinh(ub / q) - math.asinh(ua / q)
+    inv_d = 1.0 / rho_b - 1.0 / rho_a                        # [1/rho]
+    urho_d = ub / rho_b - ua / rho_a                         # [u/rho]
+    J0 = asinh_d                                             # int 1/rho
+    J1 = (rho_b - rho_a) + b * J0                            # int sig/rho
+    K0 = urho_d / q2                                         # int 1/rho^3
+    Ku1 = -inv_d                                             # int u/rho^3
+    Ku2 = J0 - urho_d                                        # int u^2/rho^3
+    Ku3 = (rho_b - rho_a) - q2 * inv_d                       # int u^3/rho^3
+    K1 = Ku1 + b * K0
+    K2 = Ku2 + 2.0 * b * Ku1 + b * b * K0
+    K3 = Ku3 + 3.0 * b * Ku2 + 3.0 * b * b * Ku1 + b * b * b * K0
+    rfa = r0 * fa0 + r1 * fa1 + r2 * fa2
+    rg = r0 * g0 + r1 * g1 + r2 * g2
+    tfa = t0 * fa0 + t1 * fa1 + t2 * fa2
+    tg = t0 * g0 + t1 * g1 + t2 * g2
+    # R (R.f) = r (r.fa) + sig [r (r.g - t.fa) - t (r.fa)] + sig^2 [-r (t.g) - t (r.g - t.fa)]
+    #           + sig^3 t (t.g)
+    cr = rfa * K0 + (rg - tfa) * K1 - tg * K2
+    ct = -rfa * K1 - (rg - tfa) * K2 + tg * K3
+    v0 = J0 * fa0 + J1 * g0 + cr * r0 + ct * t0
+    v1 = J0 * fa1 + J1 * g1 + cr * r1 + ct * t1
+    v2 = J0 * fa2 + J1 * g2 + cr * r2 + ct * t2
+    return v0, v1, v2
 
 
 @njit(cache=True, error_model="numpy")
@@ -237,7 +320,7 @@ def add_source_flow(model_j, wk_j, targets, out, spin, slip, strain):
     """The flow of thread j's sources (``thread_sources``) at ``targets``, added to ``out``."""
     par = model_j.par
     if par[P_NONLOCAL] > 0.0:
-        add_line_stokeslets(targets, wk_j.ot_x, wk_j.ot_f, wk_j.ot_h[0], par[P_NL_REG],
+        add_line_stokeslets(targets, wk_j.ot_x, wk_j.ot_f, par[P_NL_REG],
                             -1.0 / (8.0 * math.pi * par[P_MU]), out)
     if par[P_SKEIN_FLOW] > 0.0:
         sph = wk_j.ot_sph
