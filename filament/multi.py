@@ -372,6 +372,8 @@ def _simulate(ts: ThreadSet, scene: Scene, run_dir, progress) -> dict:
         "dt_min": float(sc[KT.C_DTLO]) if ts.adaptive else scene.numerics.dt,
         "dt_max": float(sc[KT.C_DTHI]) if ts.adaptive else scene.numerics.dt,
         "thread_count": len(ts), "threads": per,
+        "coupling_solves_per_step": (float(sc[KT.C_SOLVES]) / float(sc[KT.C_TRIES])
+                                     if ts.interacting and sc[KT.C_TRIES] > 0 else None),
     }
 
 

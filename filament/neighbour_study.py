@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .hydro_study import T_END_FACTOR, VARIANTS, variant_scene
+from .hydro_study import T_END_FACTOR, T_TARGET, VARIANTS, variant_scene
 from .scene import Scene, SceneError, load_scene, one_thread, parse_scene
 
 __all__ = ["pair_scene", "neighbour_study"]
@@ -98,7 +98,8 @@ def neighbour_study(scene: Scene, separations, out: str | Path, variants=tuple(V
                 rel = (a["t50"] - alone["t50"]) / alone["t50"]
             rows.append(dict(variant=variant, d_over_R0=sep, d=sep * R0, t50=a["t50"],
                              t50_b=s["threads"]["b"]["t50"], t_dep=a["t_dep"], alone_t50=alone["t50"],
-                             rel_t50=rel, steps=s["steps"],
+                             rel_t50=rel, steps=s["steps"], t_final=s["t_final"],
+                             solves_per_step=s.get("coupling_solves_per_step"),
                              ms_per_step=1e3 * s["wall_time_s"] / max(1, s["steps"]),
                              alone_ms_per_step=1e3 * alone["wall_time_s"] / max(1, alone["steps"]),
                              status=s["status"] if s["exit_status"] else
@@ -110,7 +111,7 @@ def neighbour_study(scene: Scene, separations, out: str | Path, variants=tuple(V
 
 
 _COLS = ("variant", "d_over_R0", "d", "t50", "t50_b", "t_dep", "alone_t50", "rel_t50", "steps",
-         "ms_per_step", "alone_ms_per_step", "status")
+         "t_final", "solves_per_step", "ms_per_step", "alone_ms_per_step", "status")
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
@@ -128,12 +129,13 @@ def _fmt(v, spec):
 def _write_markdown(path: Path, rows: list[dict], scene: Scene, R0: float) -> None:
     lines = [f"{scene.name}, a second thread beside it (R0 = {R0 * 1e6:g} um):", "",
              "| variant | d / R0 | t50 of a (s) | t50 alone (s) | change by the neighbour | "
-             "ms/step (pair) | ms/step (alone) | status |",
-             "|---|---|---|---|---|---|---|---|"]
+             "solves/step | ms/step (pair) | ms/step (alone) | status |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         rel = "-" if r["rel_t50"] is None else f"{100.0 * r['rel_t50']:+.3g}%"
         lines.append(f"| {r['variant']} | {r['d_over_R0']:g} | {_fmt(r['t50'], '.5g')} | "
-                     f"{_fmt(r['alone_t50'], '.5g')} | {rel} | {_fmt(r['ms_per_step'], '.3g')} | "
+                     f"{_fmt(r['alone_t50'], '.5g')} | {rel} | {_fmt(r['solves_per_step'], '.3g')} | "
+                     f"{_fmt(r['ms_per_step'], '.3g')} | "
                      f"{_fmt(r['alone_ms_per_step'], '.3g')} | {str(r['status']).replace('|', '/')} |")
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
@@ -153,10 +155,22 @@ def _plot(path: Path, rows: list[dict], name: str) -> None:
                         label=variant)
         if rs[0]["alone_t50"] is not None:
             ax.axhline(rs[0]["alone_t50"], color=line.get_color(), lw=0.8, ls=":")
+        # a pair that ran to its end without reaching t50: an open triangle at that time
+        slow = [r for r in rows if r["variant"] == variant and r["t50"] is None
+                and r["status"] not in ("blowup", "ill-posed", "singular")]
+        if slow:
+            ax.plot([r["d_over_R0"] for r in slow], [r["t_final"] for r in slow], "^",
+                    mfc="none", ms=6 + 3 * i, color=line.get_color())
     ax.set_xscale("log")
+    seps = sorted({r["d_over_R0"] for r in rows})
+    ax.set_xticks(seps)
+    ax.set_xticklabels([f"{v:g}" for v in seps])
+    ax.minorticks_off()
     ax.set_xlabel("distance between the skeins' centres, d / R0")
     ax.set_ylabel("t50 of thread a (s)")
-    ax.set_title(f"{name}: a neighbour at distance d (dotted: alone)", fontsize=9)
+    ax.axhline(T_TARGET, color="0.6", lw=0.8, ls="--")    # the paper's t50 threshold
+    ax.set_title(f"{name}: a neighbour at distance d\n(dotted: alone; open triangle: t50 not "
+                 "reached by the run's end; grey dashed: 0.4 s)", fontsize=8)
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -174,6 +174,25 @@ def test_the_pair_converges_at_second_order_in_dt():
     assert min(orders) >= 1.8, (errors, orders)
 
 
+def test_error_controlled_pair_delivers_its_tolerance():
+    """The slow-flow pair of the order test with error control, rtol = 1e-3 .. 1e-5:
+    thread a at t = 20 ms (dense output) within 10 rtol of the thread's length of the
+    fixed-step run at dt = 2.5e-5 s (docs/accuracy-adaptive.md's bound for one thread;
+    measured 1.9, 0.29, 0.39 rtol)."""
+    from dataclasses import replace
+
+    def scene(dt):
+        return pair(gap=2e-4, angle="30 deg", angle_b="-30 deg", t_end=0.02, dt=dt, speed=0.01)
+
+    ref = advance(scene(2.5e-5)).threads[0].positions
+    for rtol in (1e-3, 1e-4, 1e-5):
+        sc = scene(1e-5)
+        ts = ThreadSet(replace(sc, numerics=replace(sc.numerics, rtol=rtol)))
+        assert ts.advance_to(0.02) == "running"
+        err = np.abs(ts.threads[0].at(0.02).positions - ref).max() / 1e-4
+        assert err <= 10 * rtol, (rtol, err)
+
+
 # ---------------------------------------------------------------------- the scene
 def test_without_effects_the_threads_do_not_interact():
     from filament.engine import Filament

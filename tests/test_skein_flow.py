@@ -218,9 +218,13 @@ def test_error_controlled_steps_carry_the_effect():
 
 
 @pytest.mark.parametrize("effect", ["skein_flow", "nonlocal"])
-def test_several_threads_refuse_the_effects(tmp_path, capsys, effect):
-    """With [[threads]] each thread's step would feel only its own flow: the full model
-    refuses the effects there (exit 2, one line naming the field, no output)."""
+def test_several_threads_build_the_effect_and_feel_each_other(tmp_path, effect):
+    """With [[threads]] the effect is built for every thread and the threads act on each
+    other (tests/test_interactions.py validates how): thread a, 0.5 mm upstream of b on
+    the flow's axis, is in b's wake, so it unravels differently from b, and from a run
+    without the effect."""
+    import json
+
     from filament.cli import main
 
     text = (PINNED_SKEIN.replace('model = "reduced"', 'model = "filament"')
@@ -228,9 +232,15 @@ def test_several_threads_refuse_the_effects(tmp_path, capsys, effect):
               'thread = { head_at = [5e-4, 0.0, 0.0] }\n')
     scene = tmp_path / "two.toml"
     scene.write_text(text)
-    out = tmp_path / "out"
-    rc = main(["run", str(scene), "--out", str(out), "--quiet", "--set",
-               f"hydrodynamics.{effect}=true"])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 2 and len(err) == 1 and err[0].startswith(f"error: hydrodynamics.{effect} ")
-    assert "several threads" in err[0] and not out.exists()
+    results = {}
+    for on in (True, False):
+        out = tmp_path / f"out_{on}"
+        assert main(["run", str(scene), "--out", str(out), "--quiet", "--set",
+                     f"hydrodynamics.{effect}={str(on).lower()}", "--set", "run.t_end=0.05",
+                     "--set", "output.frames=false"]) == 0
+        results[on] = json.loads((out / "summary.json").read_text())
+    assert effect in results[True]["effects"] and effect not in results[False]["effects"]
+    with_, without = results[True]["threads"], results[False]["threads"]
+    assert without["a"]["L_final"] == without["b"]["L_final"]      # no interaction
+    assert with_["a"]["L_final"] != with_["b"]["L_final"]
+    assert with_["a"]["L_final"] != without["a"]["L_final"]

@@ -43,9 +43,12 @@ from .nonlocal_flow import step_ratio_limit
 from .skein import depletion_power
 from .step import SUB_TRIGGER, SUBSTEPS, commit_step, solve_step, whole_step
 
-# slots of the shared clock (C_SUB: 1 while the interacting threads sub-step together)
-C_T, C_STEPS, C_DTNEXT, C_ERRPREV, C_REJECTED, C_DTLO, C_DTHI, C_LIMIT, C_DTPREV, C_SUB = range(10)
-N_CLOCK = 10
+# slots of the shared clock (C_SUB: 1 while the interacting threads sub-step together;
+# C_TRIES, C_SOLVES: the steps tried with the threads' flows exchanged so far, sub-steps
+# and rejected steps included, and the solves they took, the coupling's passes included)
+(C_T, C_STEPS, C_DTNEXT, C_ERRPREV, C_REJECTED, C_DTLO, C_DTHI, C_LIMIT, C_DTPREV, C_SUB,
+ C_TRIES, C_SOLVES) = range(12)
+N_CLOCK = 12
 
 
 @njit(cache=True, error_model="numpy")
@@ -141,7 +144,7 @@ def advance_adaptive_threads(t_stop, max_steps, models, states, works, running, 
         dt = min(max(clock[C_DTNEXT], dtmin), dtmax)
         for k in range(n):
             models[k].par[P_DT] = dt
-        failed = solve_all(models, states, works, running, status, interacting)
+        failed = solve_all(models, states, works, running, status, interacting, clock)
         if failed >= 0:
             if dt <= dtmin:
                 return status[failed], done, failed
@@ -228,9 +231,19 @@ def _solve_each(models, states, works, running, status):
 
 
 @njit(cache=True, error_model="numpy")
-def solve_all(models, states, works, running, status, interacting):
+def _any_depleted(status):
+    for k in range(status.shape[0]):
+        if status[k] == ST_DEPLETED:
+            return True
+    return False
+
+
+@njit(cache=True, error_model="numpy")
+def solve_all(models, states, works, running, status, interacting, clock):
     """The step of every running thread, into their workspaces (their states unchanged);
-    ``status[k]`` each thread's status.  Returns the first failing thread, or -1.
+    ``status[k]`` each thread's status; ``clock[C_TRIES]`` and ``clock[C_SOLVES]`` count
+    the interacting steps and their solves.  Returns the
+    first failing thread, or -1.
 
     ``interacting``: the other threads' flow is exchanged first, from the extrapolated
     sources, then iterated to convergence with the sources of each solution
@@ -241,8 +254,11 @@ def solve_all(models, states, works, running, status, interacting):
     failed = _solve_each(models, states, works, running, status)
     if failed >= 0 or not interacting:
         return failed
+    clock[C_TRIES] += 1.0
+    clock[C_SOLVES] += 1.0
     before = math.inf
     change = 0.0
+    event = _any_depleted(status)
     for _ in range(MAX_COUPLING_PASSES + 1):
         change = exchange_flows(models, states, works, running, True)
         if change <= COUPLING_TOL:
@@ -251,9 +267,13 @@ def solve_all(models, states, works, running, status, interacting):
             break     # no longer contracting: the solves' own discrete choices dither
         before = change
         failed = _solve_each(models, states, works, running, status)
+        clock[C_SOLVES] += 1.0
         if failed >= 0:
             return failed
-    if change <= COUPLING_REFUSE:
+        event = event or _any_depleted(status)
+    if change <= COUPLING_REFUSE or event:
+        # a step in which a skein runs out in some pass: the depletion switches the end
+        # condition, so the passes need not agree on it (the step is backward Euler)
         return -1
     for k in range(len(models)):
         if running[k] != 0:
@@ -362,11 +382,20 @@ def advance_interacting_threads(t_stop, max_steps, models, states, works, runnin
         depleted = False
         failed = -1
         for _ in range(substeps):
-            failed = solve_all(models, states, works, running, status, True)
+            failed = solve_all(models, states, works, running, status, True, clock)
             if failed >= 0:
                 break
             if commit_all(models, states, works, running, status, True):
                 depleted = True
+                if freeze != 0:
+                    # a thread stops at its depletion, within the grid step: it no longer
+                    # acts on the others (its time is that of the sub-step)
+                    for k in range(n):
+                        if running[k] != 0 and all_depleted(states[k]):
+                            running[k] = 0
+                            states[k].sc[S_STEPS] = n0 + 1.0
+            if not _any_running(running):
+                break
         for k in range(n):
             models[k].par[P_DT] = dt
             if running[k] != 0:
