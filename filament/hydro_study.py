@@ -72,12 +72,17 @@ def _relative(v, ref):
 
 
 def hydrodynamics_study(scenes: list[Scene], out: str | Path, variants=tuple(VARIANTS),
-                        quiet: bool = True, t_end_factor: float = T_END_FACTOR) -> list[dict]:
-    """Run every scene in every variant; write the table and the figure; return the rows."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    rows = []
+                        quiet: bool = True, t_end_factor: float = T_END_FACTOR,
+                        force: bool = False) -> list[dict]:
+    """Run every scene in every variant; write the table and the figure; return the rows.
+    An existing, non-empty ``out`` is refused unless ``force`` (which clears it first)."""
+    from .output.records import prepare_result_folder
+
     names = _unique_names(scenes)
+    out = prepare_result_folder(out, force=force, command="research hydrodynamics",
+                                known=("hydrodynamics.csv", "hydrodynamics.md", "hydrodynamics.png",
+                                       "pmin.md") + tuple(names))
+    rows = []
     for scene, name in zip(scenes, names):
         local = None
         for variant in variants:
@@ -247,6 +252,7 @@ def add_arguments(q) -> None:
     q.add_argument("--pmin", action="store_true",
                    help=f"instead: the full model's P_min (smallest P with t50 <= {T_TARGET:g} s, "
                         "bisection in log P to 1e-4) per scene and variant, into DIR/pmin.md")
+    q.add_argument("--force", action="store_true", help="clear an existing result folder --out first")
     q.add_argument("--quiet", action="store_true")
 
 
@@ -285,7 +291,7 @@ def main(args) -> int:
     if not args.t_end_factor > 0.0:
         raise SceneError("--t-end-factor", f"must be positive, got {args.t_end_factor:g}")
     rows = hydrodynamics_study(scenes, args.out, variants, quiet=args.quiet,
-                               t_end_factor=args.t_end_factor)
+                               t_end_factor=args.t_end_factor, force=args.force)
     refused = sorted({r["status"][len("refused: "):] for r in rows if r["status"].startswith("refused")})
     for reason in refused:
         print(f"note: {reason}; those rows are marked refused", file=sys.stderr)

@@ -75,13 +75,19 @@ def _run(sc: Scene, out: Path, quiet: bool) -> dict:
 
 
 def neighbour_study(scene: Scene, separations, out: str | Path, variants=tuple(VARIANTS),
-                    quiet: bool = True, t_end_factor: float = T_END_FACTOR) -> list[dict]:
+                    quiet: bool = True, t_end_factor: float = T_END_FACTOR,
+                    force: bool = False) -> list[dict]:
     """Run the pair at every separation (in skein radii) in every variant, and the single
-    thread in every variant; write the table and the figure; return the rows."""
+    thread in every variant; write the table and the figure; return the rows.  An existing,
+    non-empty ``out`` is refused unless ``force`` (which clears it first)."""
     from .engine import check_scene
+    from .output.records import prepare_result_folder
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    for variant in variants:    # refuse what cannot be built before any folder is touched
+        check_scene(variant_scene(scene, variant, t_end_factor))
+    out = prepare_result_folder(out, force=force, command="research neighbours",
+                                known=("neighbours.csv", "neighbours.md", "neighbours.png")
+                                + tuple(VARIANTS))
     R0 = _skein_radius(scene)
     rows = []
     for variant in variants:
@@ -171,7 +177,8 @@ def _plot(path: Path, rows: list[dict], name: str) -> None:
     ax.axhline(T_TARGET, color="0.6", lw=0.8, ls="--")    # the paper's t50 threshold
     ax.set_title(f"{name}: a neighbour at distance d\n(dotted: alone; open triangle: t50 not "
                  "reached by the run's end; grey dashed: 0.4 s)", fontsize=8)
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -189,6 +196,7 @@ def add_arguments(q) -> None:
     q.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
     q.add_argument("--t-end-factor", type=float, default=T_END_FACTOR,
                    help=f"run each variant to this many times run.t_end (default {T_END_FACTOR:g})")
+    q.add_argument("--force", action="store_true", help="clear an existing result folder --out first")
     q.add_argument("--quiet", action="store_true")
 
 
@@ -211,7 +219,7 @@ def main(args) -> int:
     if not args.t_end_factor > 0.0:
         raise SceneError("--t-end-factor", f"must be positive, got {args.t_end_factor:g}")
     rows = neighbour_study(scene, seps, args.out, variants, quiet=args.quiet,
-                           t_end_factor=args.t_end_factor)
+                           t_end_factor=args.t_end_factor, force=args.force)
     print(Path(args.out, "neighbours.md").read_text(encoding="utf-8"), end="")
     print(f"-> {Path(args.out) / 'neighbours.csv'}, {Path(args.out) / 'neighbours.png'}")
     failed = [r for r in rows if r["status"] in ("blowup", "ill-posed", "singular")]

@@ -216,3 +216,29 @@ def test_a_thread_without_a_sphere_feels_the_others():
     alone = advance(parse_scene(tomllib.loads(text.replace("skein_flow = true", "skein_flow = false"))))
     # thread b (held at its head, no sphere) is turned by a's sphere flow, not by its own
     assert np.abs(ts.threads[1].positions - alone.threads[1].positions).max() > 1e-7
+
+
+def test_neighbour_study_writes_its_table_and_refuses_an_existing_folder(tmp_path, capsys):
+    import csv
+
+    bundled = Path(__file__).resolve().parents[1] / "scenarios" / "paper" / "pinned_skein.toml"
+    out = tmp_path / "pair"
+    argv = ["research", "neighbours", str(bundled), "--out", str(out), "--separations", "6,20",
+            "--variants", "local,skein_flow", "--set", "run.t_end=0.004", "--t-end-factor", "1",
+            "--quiet"]
+    assert main(argv) == 0
+    rows = list(csv.DictReader(open(out / "neighbours.csv")))
+    assert [(r["variant"], r["d_over_R0"]) for r in rows] == [
+        ("local", "6.0"), ("local", "20.0"), ("skein_flow", "6.0"), ("skein_flow", "20.0")]
+    assert all(r["status"] == "reached run.t_end" for r in rows)
+    assert rows[0]["solves_per_step"] == "" and float(rows[2]["solves_per_step"]) >= 1.0
+    assert (out / "neighbours.png").stat().st_size > 0 and (out / "skein_flow" / "d6").is_dir()
+    capsys.readouterr()
+    assert main(argv) == 2
+    assert "already holds results" in capsys.readouterr().err
+    assert main(argv + ["--force"]) == 0
+    capsys.readouterr()
+    assert main(["research", "neighbours", str(bundled), "--out", str(out), "--separations", "2",
+                 "--force", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: --separations ")
