@@ -539,8 +539,11 @@ class Scene:
         """The effects this scene asks for, in the order the engine builds them (several
         threads: those of any thread)."""
         if self.threads:
-            return list(dict.fromkeys(f for i in range(len(self.threads))
-                                      for f in self.thread_scene(i).effects()))
+            fx = list(dict.fromkeys(f for i in range(len(self.threads))
+                                    for f in self.thread_scene(i).effects()))
+            if self.hydrodynamics.effects() and len(self.threads) > 1:
+                fx.append("threads:interact")   # kernels/interactions.py
+            return fx
         fx = ["drag", "tension", "flow:" + self.flow.kind]
         if self.flow.kind == "cellular" and self.flow.amplitude and self.flow.frequency:
             fx.append("flow:oscillating")

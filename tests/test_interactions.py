@@ -242,3 +242,29 @@ def test_neighbour_study_writes_its_table_and_refuses_an_existing_folder(tmp_pat
                  "--force", "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: --separations ")
+
+
+def test_resume_of_interacting_threads_continues_as_the_run_went_on(tmp_path):
+    """Checkpoints carry each thread's sphere records (the other threads' next step
+    extrapolates them): a run cut after its checkpoint at 5 ms continues with --resume to
+    the same history and results."""
+    import json
+    import shutil
+
+    text = PAIR.format(speed=1.0, gap=3e-4, angle="10 deg", angle_b="-10 deg", t_end=0.01,
+                       dt=1e-4, skein_flow="true", nonlocal_="true")
+    scene = tmp_path / "pair.toml"
+    scene.write_text(text)
+    full = tmp_path / "full"
+    sets = ["--set", "numerics.checkpoint_every=0.005", "--set", "output.history_every=0.001"]
+    assert main(["run", str(scene), "--out", str(full), "--quiet", *sets]) == 0
+    cut = tmp_path / "cut"
+    shutil.copytree(full, cut)
+    (cut / "summary.json").unlink()
+    checkpoints = sorted((cut / "checkpoints").glob("*.npz"))
+    assert len(checkpoints) == 2
+    checkpoints[-1].unlink()
+    assert main(["run", str(scene), "--out", str(cut), "--quiet", "--resume", *sets]) == 0
+    assert (cut / "history.csv").read_text() == (full / "history.csv").read_text()
+    a, b = (json.loads((d / "summary.json").read_text())["threads"] for d in (full, cut))
+    assert a == b

@@ -239,7 +239,8 @@ def test_several_threads_build_the_effect_and_feel_each_other(tmp_path, effect):
                      f"hydrodynamics.{effect}={str(on).lower()}", "--set", "run.t_end=0.05",
                      "--set", "output.frames=false"]) == 0
         results[on] = json.loads((out / "summary.json").read_text())
-    assert effect in results[True]["effects"] and effect not in results[False]["effects"]
+    for fx in (effect, "threads:interact"):
+        assert fx in results[True]["effects"] and fx not in results[False]["effects"]
     with_, without = results[True]["threads"], results[False]["threads"]
     assert without["a"]["L_final"] == without["b"]["L_final"]      # no interaction
     assert with_["a"]["L_final"] != with_["b"]["L_final"]
