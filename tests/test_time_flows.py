@@ -122,12 +122,19 @@ def test_oscillating_cellular_closed_form_and_gradient():
     assert np.array_equal(ff.velocity(pts, 0.0), steady.velocity(pts))
 
 
-@pytest.mark.parametrize("scene", sorted((REPO / "scenarios").glob("*/*.toml")), ids=lambda p: p.stem)
+def _steady_scenes():
+    """The bundled scenes whose flow does not change in time."""
+    out = []
+    for path in sorted((REPO / "scenarios").glob("*/*.toml")):
+        flow = load_scene(path).flow
+        if flow.time is None and not getattr(flow, "amplitude", 0.0):
+            out.append(path)
+    return out
+
+
+@pytest.mark.parametrize("scene", _steady_scenes(), ids=lambda p: p.stem)
 def test_evaluate_flow_at_without_time_is_evaluate_flow(scene):
-    flow = load_scene(scene).flow
-    if flow.time is not None or getattr(flow, "amplitude", 0.0):
-        pytest.skip("the flow of this scene changes in time")
-    ff = FlowField(flow)
+    ff = FlowField(load_scene(scene).flow)
     fam, par = ff.pack()
     rng = np.random.default_rng(0)
     pts = rng.uniform(-1e-3, 1e-3, (16, 3))
