@@ -1,8 +1,8 @@
 """Threads acting on each other ([[threads]] with [hydrodynamics], kernels/interactions.py).
 
 * The line of Stokeslets a thread's force density makes, against its closed form on a
-  straight segment (integrals of Kim & Karrila 1991, ch. 2, eq. for the Stokeslet):
-  second order in the node spacing.
+  straight segment (the Stokeslet's line integrals, elementary): exact where every segment
+  is near the point, second order in the node spacing otherwise.
 * Two mirror-image threads stay mirror images (the exchange pairs every target with its
   sources in the right order and with the right sign).
 * A neighbour far away changes a thread by a Stokeslet's 1/D: the change halves when
@@ -95,24 +95,42 @@ def _line(N, a, tangential=True):
     return pts, f
 
 
-@pytest.mark.parametrize("N", [3, 5, 17, 65])
-def test_line_of_stokeslets_matches_the_closed_form_on_a_straight_uniform_line(N):
-    """A uniform force on a straight segment is linear on every segment, so the segments
-    within NEAR_SEGMENTS lengths of the point (integrated exactly) give the closed form to
-    round-off at any distance, even 1/1000 of a segment; the farther ones (Simpson's rule,
-    error ~ (h/rho)^4 / 180 of their part) leave 1e-5 at most at N = 17."""
+def _stokeslets(target, pts, f, reg=0.0):
+    out = np.zeros((len(target), 3))
+    KI.add_line_stokeslets(target, pts, f, reg, 1.0, np.zeros(len(pts)), out)
+    return out
+
+
+@pytest.mark.parametrize("N", [3, 5])
+def test_line_of_stokeslets_is_exact_where_every_segment_is_near(N):
+    """A uniform force on a straight segment is linear on every segment, and segments within
+    NEAR_SEGMENTS lengths of the point are integrated exactly: the closed form to round-off
+    at any distance, even 1/1000 of a segment."""
     a = 0.5
     h = 2 * a / (N - 1)
-    tol = 1e-11 if N <= 5 else 1e-5
     for d in (1e-3 * h, 0.3 * h, 2.0 * h):
         tang, norm = _line_closed_form(a, d)
         target = np.array([[0.0, d, 0.0]])
         for tangential, expect, comp in ((True, tang, 0), (False, norm, 1)):
             pts, f = _line(N, a, tangential)
-            out = np.zeros((1, 3))
-            KI.add_line_stokeslets(target, pts, f, 0.0, 1.0, out)
-            assert out[0, comp] == pytest.approx(expect, rel=tol)
+            out = _stokeslets(target, pts, f)
+            assert out[0, comp] == pytest.approx(expect, rel=1e-11)
             assert abs(out[0, 1 - comp]) <= 1e-11 * expect     # odd in s: no other component
+
+
+@pytest.mark.parametrize("d", [1e-3, 1e-2])
+def test_line_of_stokeslets_close_to_the_line_is_within_its_rules_error(d):
+    """A point 1e-3 or 1e-2 of the line's length off it, closer than the node spacing of
+    most grids here: the near segments exact, the far ones by Simpson's rule, whose error
+    on the ~1/|s| integrand does not fall with the spacing but is set by the exact zone's
+    size (measured 1.1-1.8e-6; bound 3e-6)."""
+    a = 0.5
+    tang, norm = _line_closed_form(a, d)
+    target = np.array([[0.0, d, 0.0]])
+    for N in (17, 33, 65, 129, 257, 513):
+        for tangential, expect, comp in ((True, tang, 0), (False, norm, 1)):
+            pts, f = _line(N, a, tangential)
+            assert _stokeslets(target, pts, f)[0, comp] == pytest.approx(expect, rel=3e-6)
 
 
 def test_line_of_stokeslets_converges_at_second_order_far_from_the_line():
@@ -124,9 +142,7 @@ def test_line_of_stokeslets_converges_at_second_order_far_from_the_line():
     for N in (9, 17, 33, 65, 129, 257):
         pts, _ = _line(N, a)
         f = np.stack([np.cos(3 * pts[:, 0]), np.sin(2 * pts[:, 0]), 0.5 + pts[:, 0] ** 2], axis=1)
-        out = np.zeros((1, 3))
-        KI.add_line_stokeslets(target, pts, f, 0.0, 1.0, out)
-        vals.append(out[0].copy())
+        vals.append(_stokeslets(target, pts, f)[0])
     diffs = [float(np.abs(v1 - v0).max()) for v0, v1 in zip(vals[:-1], vals[1:])]
     orders = [math.log2(e0 / e1) for e0, e1 in zip(diffs[:-1], diffs[1:])]
     assert min(orders) > 1.9, orders

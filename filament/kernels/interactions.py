@@ -203,16 +203,24 @@ def shift_sphere_records(wk):
 
 
 @njit(cache=True, fastmath={"contract"}, error_model="numpy")
-def add_line_stokeslets(targets, points, forces, reg, scale, out):
+def add_line_stokeslets(targets, points, forces, reg, scale, weights, out):
     """``out[i] += scale * int (I/rho + R R^T/rho^3) f ds`` over the polyline ``points``
     with ``f`` linear on each segment between its node values, ``R = targets[i] - x(s)``,
-    ``rho = sqrt(|R|^2 + reg^2)``.
+    ``rho = sqrt(|R|^2 + reg^2)``; ``weights`` is scratch, one entry per point.
 
     A segment whose midpoint is more than NEAR_SEGMENTS of its lengths from the target
-    is integrated by Simpson's rule (its integrand is smooth there; the polyline and the
-    linear f make the whole sum second order in the spacing); a nearer one exactly (:func:`_segment_integral`), so a target closer to the line
-    than its node spacing -- two threads side by side on a coarse grid -- gets the line's
-    true near field instead of the nearest node's h/d."""
+    is integrated by Simpson's rule (the node values shared by the segments either side:
+    two kernel evaluations a segment); a nearer one exactly (:func:`_segment_integral`),
+    so that a target closer to the line than its node spacing -- two threads side by side
+    on a coarse grid -- gets the line's true near field instead of the nearest node's h/d.
+
+    Accuracy: for a target at a distance d << h the integrand is ~1/|s| on the scale of
+    the spacing itself, so the far segments' error does not fall with h: it is set by
+    NEAR_SEGMENTS: 1.1-1.8e-6 of the near field, measured at d = 1e-3 and 1e-2 of a straight
+    line's length for 17-513 nodes (tests/test_interactions.py; the trapezoidal rule there
+    leaves 8e-4).  For targets farther from the line than a few
+    spacings the sum is fourth order in the spacing; the polyline and the linear f make
+    the coupling second order overall."""
     M = points.shape[0]
     reg2 = reg * reg
     for i in range(targets.shape[0]):
@@ -220,40 +228,51 @@ def add_line_stokeslets(targets, points, forces, reg, scale, out):
         acc0 = 0.0
         acc1 = 0.0
         acc2 = 0.0
+        for k in range(M):
+            weights[k] = 0.0
         for m in range(M - 1):
             s0 = points[m + 1, 0] - points[m, 0]
             s1 = points[m + 1, 1] - points[m, 1]
             s2 = points[m + 1, 2] - points[m, 2]
-            ell = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
+            ell2 = s0 * s0 + s1 * s1 + s2 * s2
             m0 = x0 - 0.5 * (points[m, 0] + points[m + 1, 0])
             m1 = x1 - 0.5 * (points[m, 1] + points[m + 1, 1])
             m2 = x2 - 0.5 * (points[m, 2] + points[m + 1, 2])
-            if m0 * m0 + m1 * m1 + m2 * m2 > (NEAR_SEGMENTS * ell) ** 2:
-                # Simpson's rule on the segment (the ends and the midpoint, f linear)
-                for q in range(3):
-                    wq = (4.0 if q == 1 else 1.0) * ell / 6.0
-                    if q == 1:
-                        r0, r1, r2 = m0, m1, m2
-                        f0 = 0.5 * (forces[m, 0] + forces[m + 1, 0])
-                        f1 = 0.5 * (forces[m, 1] + forces[m + 1, 1])
-                        f2 = 0.5 * (forces[m, 2] + forces[m + 1, 2])
-                    else:
-                        k = m + q // 2
-                        r0 = x0 - points[k, 0]
-                        r1 = x1 - points[k, 1]
-                        r2 = x2 - points[k, 2]
-                        f0, f1, f2 = forces[k, 0], forces[k, 1], forces[k, 2]
-                    ir = 1.0 / math.sqrt(r0 * r0 + r1 * r1 + r2 * r2 + reg2)
-                    w = wq * ir
-                    rf = (r0 * f0 + r1 * f1 + r2 * f2) * ir * ir
-                    acc0 += w * (f0 + rf * r0)
-                    acc1 += w * (f1 + rf * r1)
-                    acc2 += w * (f2 + rf * r2)
+            dm2 = m0 * m0 + m1 * m1 + m2 * m2
+            if dm2 > NEAR_SEGMENTS * NEAR_SEGMENTS * ell2:
+                # Simpson's rule: the ends (shared with the next segment) and the midpoint
+                sixth = math.sqrt(ell2) / 6.0
+                weights[m] += sixth
+                weights[m + 1] += sixth
+                f0 = 0.5 * (forces[m, 0] + forces[m + 1, 0])
+                f1 = 0.5 * (forces[m, 1] + forces[m + 1, 1])
+                f2 = 0.5 * (forces[m, 2] + forces[m + 1, 2])
+                ir = 1.0 / math.sqrt(dm2 + reg2)
+                rf = (m0 * f0 + m1 * f1 + m2 * f2) * ir * ir
+                w = 4.0 * sixth * ir
+                acc0 += w * (f0 + rf * m0)
+                acc1 += w * (f1 + rf * m1)
+                acc2 += w * (f2 + rf * m2)
             else:
-                v0, v1, v2 = _segment_integral(x0, x1, x2, points, forces, m, ell, reg2)
+                v0, v1, v2 = _segment_integral(x0, x1, x2, points, forces, m, math.sqrt(ell2),
+                                               reg2)
                 acc0 += v0
                 acc1 += v1
                 acc2 += v2
+        for k in range(M):
+            w = weights[k]
+            if w == 0.0:
+                continue
+            r0 = x0 - points[k, 0]
+            r1 = x1 - points[k, 1]
+            r2 = x2 - points[k, 2]
+            f0, f1, f2 = forces[k, 0], forces[k, 1], forces[k, 2]
+            ir = 1.0 / math.sqrt(r0 * r0 + r1 * r1 + r2 * r2 + reg2)
+            rf = (r0 * f0 + r1 * f1 + r2 * f2) * ir * ir
+            w *= ir
+            acc0 += w * (f0 + rf * r0)
+            acc1 += w * (f1 + rf * r1)
+            acc2 += w * (f2 + rf * r2)
         out[i, 0] += scale * acc0
         out[i, 1] += scale * acc1
         out[i, 2] += scale * acc2
@@ -321,7 +340,7 @@ def add_source_flow(model_j, wk_j, targets, out, spin, slip, strain):
     par = model_j.par
     if par[P_NONLOCAL] > 0.0:
         add_line_stokeslets(targets, wk_j.ot_x, wk_j.ot_f, par[P_NL_REG],
-                            -1.0 / (8.0 * math.pi * par[P_MU]), out)
+                            -1.0 / (8.0 * math.pi * par[P_MU]), wk_j.ot_w, out)
     if par[P_SKEIN_FLOW] > 0.0:
         sph = wk_j.ot_sph
         for e in range(2):
