@@ -32,6 +32,9 @@ from .scene import Scene, SceneError
 __all__ = ["Filament", "check_scene", "simulate", "initial_centreline"]
 
 _END_CODES = {"free": KL.END_FREE, "pinned": KL.END_PINNED}
+#: the smallest step of an error-controlled run without numerics.dt_min, in run.t_end
+DT_FLOOR = 1e-12
+
 _QUANTITY = {KL.BAD_TENSION: "tension", KL.BAD_PEEL: "peel speed", KL.BAD_POSITION: "position"}
 
 
@@ -160,7 +163,10 @@ class Filament:
             par[KL.P_ADAPTIVE] = 1.0
             par[KL.P_RTOL] = nm.rtol
             par[KL.P_ATOL] = nm.atol
-            par[KL.P_DTMIN] = nm.dt_min
+            # without numerics.dt_min the controller still stops at a floor: below it the
+            # step's 1/dt terms swamp the system (a fold at the grid scale drove a run to
+            # dt = 2e-84 s and a singular solve)
+            par[KL.P_DTMIN] = nm.dt_min if nm.dt_min > 0.0 else DT_FLOOR * scene.run.t_end
             par[KL.P_DTMAX] = nm.dt_max if nm.dt_max is not None else scene.run.t_end
         stored = np.zeros(2)
         for e, end in enumerate(ends):
@@ -372,9 +378,18 @@ class Filament:
             what = {KC.LIMIT_POSITIONS: "the node positions",
                     KC.LIMIT_STORED: "the thread stored in a skein"}.get(self.state.sc[KL.S_LIMIT], "the state")
             self.status = "blowup"
-            self.message = (f"the error tolerance numerics.rtol = {self.par[KL.P_RTOL]:g} needs a step "
-                            f"below numerics.dt_min = {self.par[KL.P_DTMIN]:g} s at t = {t:.6g} s, "
-                            f"forced by {what}; lower dt_min or loosen rtol; last good state kept")
+            if self.scene.numerics.dt_min > 0.0:
+                self.message = (f"the error tolerance numerics.rtol = {self.par[KL.P_RTOL]:g} needs a "
+                                f"step below numerics.dt_min = {self.par[KL.P_DTMIN]:g} s at "
+                                f"t = {t:.6g} s, forced by {what}; lower dt_min or loosen rtol; "
+                                "last good state kept")
+            else:
+                self.message = (f"the error tolerance numerics.rtol = {self.par[KL.P_RTOL]:g} needs a "
+                                f"step below {self.par[KL.P_DTMIN]:.3g} s ({DT_FLOOR:g} of run.t_end, "
+                                f"the floor without numerics.dt_min) at t = {t:.6g} s, forced by "
+                                f"{what}: the motion there is faster than the grid resolves (e.g. a "
+                                "thread folded at the node spacing); more numerics.nodes or a looser "
+                                "rtol may carry it; last good state kept")
         elif diag[KL.D_BADQTY] == KL.BAD_INTERACTION:
             self.status = "blowup"
             self.message = (f"the threads' flows on each other did not settle within the step at "

@@ -526,3 +526,23 @@ def test_stiff_wavy_thread_relaxes_with_steps_far_longer_than_its_relaxation():
     assert e[1] < 1e-6 * e[0], e[:3]
     assert r["max_relative_rise"] <= 1e-12, r["max_relative_rise"]
     assert r["max_length_error"] < 1e-4, r["max_length_error"]
+
+
+def test_error_control_stops_at_its_floor_with_advice(tmp_path, capsys):
+    """A skein of the time-periodic cellular flow whose long thread folds back against it at
+    the grid scale (docs/mixing.md, member 3): with error control and no numerics.dt_min the
+    controller asks for ever smaller steps there.  It stops at the floor, 1e-12 of run.t_end,
+    with exit 3 and advice, instead of driving dt to 1e-84 s into a singular solve."""
+    from filament.cli import main
+
+    out = tmp_path / "fold"
+    rc = main(["run", str(REPO / "scenarios" / "mixing" / "cellular_periodic.toml"),
+               "--set", "thread.head_at=[0.0057062,0.0426682,0]", "--set", "thread.angle=3.46246",
+               "--set", "numerics.rtol=1e-4", "--set", "output.frames=false",
+               "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    summary = json.loads((out / "summary.json").read_text())
+    assert rc == 3 and summary["status"] == "blowup"
+    assert "needs a step below 1e-12 s" in summary["stop_reason"]
+    assert "more numerics.nodes" in summary["stop_reason"] and "singular" not in err
+    assert summary["dt_min"] >= 1e-12

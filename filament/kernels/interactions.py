@@ -4,46 +4,45 @@ With several threads, each thread's effects reach the others:
 
 * ``hydrodynamics.nonlocal``: thread j's force density is a line of Stokeslets, so at a
   point x of another thread the fluid moves with
-  ``-1/(8 pi mu) int_j (I + Rh Rh) f_j(s') / |R|_reg ds'``, ``R = x - x_j(s')``: the
-  cross-thread terms of the Tornberg-Shelley operator (kernels/nonlocal_sbt.py), the
-  regularised as ``I/rho + R R^T/rho^3``, ``rho = sqrt(|R|^2 + reg^2)`` with the
-  thread's own regularisation length (two threads of a planar scene can cross), over
-  thread j's polyline with ``f`` linear on each segment: the trapezoidal rule on the
-  segments far from the point, exact integrals on the near ones
-  (:func:`add_line_stokeslets`), so that a thread closer to another than their node
+  ``-1/(8 pi mu) int_j (I/rho + R R^T/rho^3) f_j(s') ds'``, ``R = x - x_j(s')``,
+  ``rho = sqrt(|R|^2 + reg^2)``: the cross-thread terms of the Tornberg-Shelley operator
+  (kernels/nonlocal_sbt.py), regularised with the thread's own regularisation length (two
+  threads of a planar scene can cross), over thread j's polyline with ``f`` linear on each
+  segment: Simpson's rule on the segments far from the point, exact integrals on the near
+  ones (:func:`add_line_stokeslets`), so that a thread closer to another than their node
   spacing feels the other's true near field;
 * ``hydrodynamics.skein_flow``: every sphere of thread j adds its exact disturbance
   (kernels/disturbance.py) at the other threads' points.
 
 Each thread's own effects are in its step as for a thread alone (kernels/nonlocal_flow.py,
-kernels/sphere_flow.py).  The other threads' flow is explicit, like the own: before every
-step, :func:`exchange_flows` puts the sources of every running thread at t^(n+1) --
-its points and force density extrapolated from its last two states with the step's BDF
-weights, its spheres (centre, radius, slip, strain) extrapolated from the records of its
-last two steps (:func:`record_spheres`) -- and sums their flow at each other thread's
-points into ``Work.ot_u``; the step adds it to the flow at the nodes that move with the
-fluid (interior nodes, free ends, and free spheres, whose point is the sphere's centre).
-A held end does not move.  As for a thread alone the coupling is one-way for the spheres'
-own force balance beyond that: a sphere moves with the flow at its centre, with no Faxen
-correction.
+kernels/sphere_flow.py).  Before every step, :func:`exchange_flows` puts the sources of
+every running thread at t^(n+1) -- its points and force density extrapolated from its last
+two states with the step's BDF weights, its spheres (centre, radius, slip, strain)
+extrapolated from the records of its last two steps (:func:`record_spheres`) -- and sums
+their flow at each other thread's points into ``Work.ot_u``; the step adds it to the flow
+at the nodes that move with the fluid (interior nodes, free ends, and free spheres, whose
+point is the sphere's centre).  A held end does not move.  A sphere moves with the other
+threads' flow at its centre, with no Faxen correction, and its force balance is otherwise
+the one without the effects.
 
-The other threads' flow is coupled by a fixed-point iteration within the step: the step is
-solved with the extrapolated sources (second order in dt), then again with the sources of
-that solution, until the flow they give changes by less than ``COUPLING_TOL`` of its size
-(at most ``MAX_COUPLING_PASSES`` solves more; where the solves' own discrete choices make
-it dither instead, it stops there and accepts a change below ``COUPLING_REFUSE``).
-Converged, the coupling is implicit.  Why
-not the extrapolation alone: two threads side by side reduce each other's drag, a mode on
-which the explicit term has the eigenvalue ``-m`` (``m ~ 2 ln(L/d) / |c|`` for two parallel
-threads of length L at distance d, ``c = ln(eps^2 e)``), and SBDF2's extrapolation of such a
-term is stable only for ``m < 1/3`` (the recursion ``e^(n+1) = -m (2 e^n - e^(n-1))``),
-which parallel threads pass once ``L/d`` exceeds a few tens; the iteration converges for
-``m < 1``, i.e. down to threads almost touching.  A step whose coupling does not settle
-stops the run (BAD_INTERACTION).
+The other threads' flow is then coupled by a fixed-point iteration within the step
+(kernels/threads.py, ``solve_all``): the step is solved with the extrapolated sources, then
+again with the sources of that solution, until the flow they give changes by less than
+``COUPLING_TOL`` of its size (at most ``MAX_COUPLING_PASSES`` solves more; where the solves'
+own discrete choices make it dither instead, it stops there and accepts a change below
+``COUPLING_REFUSE``, and a step in which a skein runs out is accepted as it is).  Converged,
+the coupling is implicit.  Why not the extrapolation alone: two threads side by side
+reduce each other's drag, a mode on which the explicit term has the eigenvalue ``-m``
+(``m ~ 2 ln(L/d) / |c|`` for two parallel threads of length L at distance d,
+``c = ln(eps^2 e)``), and SBDF2's extrapolation of such a term is stable only for
+``m < 1/3`` (the recursion ``e^(n+1) = -m (2 e^n - e^(n-1))``), which parallel threads
+pass once ``L/d`` exceeds a few tens; the iteration converges for ``m < 1``, down to
+threads almost touching.  A step whose coupling does not settle stops the run
+(BAD_INTERACTION).
 
-The run's first step has no history: its first solve has the threads' own effects only.
-The second step takes the sources at t^n.  A thread frozen at its depletion
-(``running = 0``) no longer acts on the others.
+The run's first step has no history: its first solve has the threads' own effects only,
+the iteration supplies the rest.  A thread frozen at its depletion (``running = 0``) no
+longer acts on the others.
 """
 import math
 
@@ -52,10 +51,10 @@ from numba import njit
 
 from ..laws import slenderness, thread_drag
 from .bdf import bdf_coefficients
-from .disturbance import add_sphere_disturbance
+from .disturbance import add_sphere_disturbance, sphere_slip_and_strain
 from .layout import (E_HNEW, E_KIND, E_SPH, END_BEAD, END_FREE, END_SKEIN, OT_C, OT_R, OT_SLIP,
                      OT_SLOTS, OT_STRAIN, P_DT, P_E, P_MU, P_NL_REG, P_NONLOCAL, P_R,
-                     P_SKEIN_FLOW, S_DTPREV, S_STEPS, SPH_BEFORE, SPH_LATEST, SPH_NOW)
+                     P_SKEIN_FLOW, S_DTPREV, S_STEPS, SPH_BEFORE, SPH_LATEST, SPH_NOW, SPH_SLOTS)
 from .nonlocal_flow import thread_force, thread_length
 from .skein import backward_euler_step
 from .sphere_flow import sphere_radius_new
@@ -170,27 +169,32 @@ def is_free_sphere(code):
 @njit(cache=True, error_model="numpy")
 def record_spheres(model, st, wk, level):
     """``ot_sph[level]``: the centre, radius, slip and strain of this thread's spheres in the
-    step just solved (the spheres' scratch that kernels/sphere_flow.py left in the end
-    slots; radius 0 where there is no sphere)."""
+    step just solved, from the spheres' scratch kernels/sphere_flow.py left in the end slots
+    (its centres, the ambient flow and gradient there, the spheres' velocities); radius 0
+    where there is no sphere."""
     par = model.par
     es = wk.ends
-    sph = es[E_SPH:E_SPH + 42]
+    sph = es[E_SPH:E_SPH + SPH_SLOTS]
+    c = sph[0:6].reshape((2, 3))
+    cu = sph[6:12].reshape((2, 3))
+    cJ = sph[12:30].reshape((2, 3, 3))
+    v = sph[30:36].reshape((2, 3))
     out = wk.ot_sph[level]
+    slip = np.empty(3)
+    strain = np.empty((3, 3))
     for e in range(2):
         R = sphere_radius_new(par, es, st.code[e], e)
         for k in range(OT_SLOTS):
             out[e, k] = 0.0
         if R <= 0.0:
             continue
+        sphere_slip_and_strain(cu[e], cJ[e], v[e], slip, strain)
         out[e, OT_R] = R
-        tr = (sph[12 + 9 * e] + sph[12 + 9 * e + 4] + sph[12 + 9 * e + 8]) / 3.0
         for a in range(3):
-            out[e, OT_C + a] = sph[3 * e + a]
-            out[e, OT_SLIP + a] = sph[30 + 3 * e + a] - sph[6 + 3 * e + a]
+            out[e, OT_C + a] = c[e, a]
+            out[e, OT_SLIP + a] = slip[a]
             for b in range(3):
-                gab = sph[12 + 9 * e + 3 * a + b]
-                gba = sph[12 + 9 * e + 3 * b + a]
-                out[e, OT_STRAIN + 3 * a + b] = 0.5 * (gab + gba) - (tr if a == b else 0.0)
+                out[e, OT_STRAIN + 3 * a + b] = strain[a, b]
 
 
 @njit(cache=True, error_model="numpy")
