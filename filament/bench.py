@@ -21,6 +21,7 @@ BENCHMARKS = {
     "hydrodynamics": "ms per step of each [hydrodynamics] effect against local drag (N = 64 and 256)",
     "nonlocal_sbt": "the nonlocal operator in the step: its floor, its effect's convergence, its cost",
     "threads": "many threads in one scene (one compiled step) against one thread's cost",
+    "interactions": "threads acting on each other: the exchange of their flows and the coupled step",
 }
 
 
