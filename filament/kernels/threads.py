@@ -1,14 +1,13 @@
 """Several threads in one compiled step: one time step for all, no Python per thread.
 
-The threads of a scene do not interact; each keeps its own :class:`~.layout.Model`,
-:class:`~.layout.State` and :class:`~.layout.Work`, and the kernels here loop over
-numba typed Lists of them (a typed List's type does not depend on its length, so the
-thread count never triggers a compile).
+Each thread keeps its own :class:`~.layout.Model`, :class:`~.layout.State` and
+:class:`~.layout.Work`, and the kernels here loop over numba typed Lists of them (a typed
+List's type does not depend on its length, so the thread count never triggers a compile).
 
-* :func:`advance_threads`, fixed steps: every running thread takes the same grid
-  steps (:func:`filament.kernels.step.whole_step`, which sub-steps near that thread's
-  own depletion and lands on the grid), so each thread's state is bit for bit that of
-  its run alone; as they do not interact, each takes the call's steps in turn.
+* :func:`advance_threads`, fixed steps of threads that do not interact: every running
+  thread takes the same grid steps (:func:`filament.kernels.step.whole_step`, which
+  sub-steps near that thread's own depletion and lands on the grid), so each thread's
+  state is bit for bit that of its run alone; each takes the call's steps in turn.
 * :func:`advance_adaptive_threads`, error-controlled steps: one dt for all threads,
   the error norm is the largest of the threads' norms
   (:func:`filament.kernels.control.error_norm`), a rejected step is retried by all.
