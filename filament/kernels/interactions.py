@@ -21,9 +21,14 @@ two states with the step's BDF weights, its spheres (centre, radius, slip, strai
 extrapolated from the records of its last two steps (:func:`record_spheres`) -- and sums
 their flow at each other thread's points into ``Work.ot_u``; the step adds it to the flow
 at the nodes that move with the fluid (interior nodes, free ends, and free spheres, whose
-point is the sphere's centre).  A held end does not move.  A sphere moves with the other
-threads' flow at its centre, with no Faxen correction, and its force balance is otherwise
-the one without the effects.
+point is the sphere's centre).  A held end does not move.  With ``skein_flow`` the other
+threads' flow is also sampled at each sphere's probes (its centre and six points PROBE_STEP R
+from it), and the sphere is held or moves in the imposed flow plus that one, its gradient
+by central differences (kernels/sphere_flow.py, ``add_probed_flow``): its disturbance then
+cancels everything else's flow on its surface -- the first reflection; without it a
+neighbour's flow would pass through the sphere to the thread in its wake.  The sphere's
+velocity takes the other threads' flow at its centre with no Faxen correction, and its
+force balance is otherwise the one without the effects.
 
 The other threads' flow is then coupled by a fixed-point iteration within the step
 (kernels/threads.py, ``solve_all``): the step is solved with the extrapolated sources, then
@@ -54,7 +59,8 @@ from .bdf import bdf_coefficients
 from .disturbance import add_sphere_disturbance, sphere_slip_and_strain
 from .layout import (E_HNEW, E_KIND, E_SPH, END_BEAD, END_FREE, END_SKEIN, OT_C, OT_R, OT_SLIP,
                      OT_SLOTS, OT_STRAIN, P_DT, P_E, P_MU, P_NL_REG, P_NONLOCAL, P_R,
-                     P_SKEIN_FLOW, S_DTPREV, S_STEPS, SPH_BEFORE, SPH_LATEST, SPH_NOW, SPH_SLOTS)
+                     P_SKEIN_FLOW, PROBE_STEP, PROBES, S_DTPREV, S_STEPS, SPH_BEFORE, SPH_LATEST, SPH_NOW,
+                     SPH_SLOTS)
 from .nonlocal_flow import thread_force, thread_length
 from .skein import backward_euler_step
 from .sphere_flow import sphere_radius_new
@@ -64,11 +70,16 @@ from .sphere_flow import sphere_radius_new
 COUPLING_TOL = 1e-6
 #: ... within this many solves after the first;
 MAX_COUPLING_PASSES = 12
-#: the iteration stops early when a pass shrinks the change by less than this factor
+#: the iteration stops early when passes shrink the change by less than this factor
 #: (the solves' discrete choices -- a second linearisation, a backward-Euler retry -- can
-#: make it dither at a level set by the step: measured 4e-3 of the flow, a 2-cycle, on
-#: two held skeins 100 um apart at dt = 1e-4 s) ...
+#: make it dither at a level set by the step: measured 4e-3 of the flow, a 2-cycle
+#: between a step's backward-Euler retry and not, on two held skeins 100 um apart at
+#: dt = 1e-4 s, in a version whose spheres did not take the other threads' flow) ...
 COUPLING_STALL = 0.7
+#: (two passes running, after this many: the first passes of two long threads close to
+#: each other need not contract, measured 1.7e-2 then 2.2e-2 then converging at 0.43 a
+#: pass, case B pair 200 um apart at t = 0.298 s)
+COUPLING_SETTLE_PASSES = 4
 #: ... and a step whose coupling still changes by more than this is refused
 COUPLING_REFUSE = 1e-2
 
@@ -154,11 +165,17 @@ def thread_sources(model, st, wk, from_solution):
         for a in range(3):
             wk.ot_tgt[i, a] = wk.ot_x[i, a]
     if par[P_SKEIN_FLOW] > 0.0:
+        # each sphere's probes: its centre and +-PROBE_STEP R along each axis, where the
+        # other threads' flow and its gradient join the flow the sphere is held or moves in
         for e in range(2):
-            i = 0 if e == 0 else N - 1
-            if is_free_sphere(st.code[e]) and wk.ot_sph[SPH_NOW, e, OT_R] > 0.0:
+            R = wk.ot_sph[SPH_NOW, e, OT_R]
+            for p in range(PROBES):
                 for a in range(3):
-                    wk.ot_tgt[i, a] = wk.ot_sph[SPH_NOW, e, OT_C + a]
+                    wk.ot_probe[e, p, a] = wk.ot_sph[SPH_NOW, e, OT_C + a]
+            if R > 0.0:
+                for b in range(3):
+                    wk.ot_probe[e, 1 + 2 * b, b] += PROBE_STEP * R
+                    wk.ot_probe[e, 2 + 2 * b, b] -= PROBE_STEP * R
 
 
 @njit(cache=True, error_model="numpy")
@@ -382,10 +399,19 @@ def exchange_flows(models, states, works, running, from_solution):
             for a in range(3):
                 prev[i, a] = u[i, a]
                 u[i, a] = 0.0
+        probes = works[k].ot_probe.reshape((2 * PROBES, 3))
+        probe_u = works[k].ot_probe_u.reshape((2 * PROBES, 3))
+        sphere_probes = models[k].par[P_SKEIN_FLOW] > 0.0
+        if sphere_probes:
+            for i in range(2 * PROBES):
+                for a in range(3):
+                    probe_u[i, a] = 0.0
         for j in range(n):
             if j == k or running[j] == 0:
                 continue
             add_source_flow(models[j], works[j], works[k].ot_tgt, u, spin, slip, strain)
+            if sphere_probes:
+                add_source_flow(models[j], works[j], probes, probe_u, spin, slip, strain)
         for i in range(u.shape[0]):
             for a in range(3):
                 change = max(change, abs(u[i, a] - prev[i, a]))
@@ -396,16 +422,20 @@ def exchange_flows(models, states, works, running, from_solution):
 
 
 @njit(cache=True, error_model="numpy")
-def add_other_threads_flow(st, wk):
+def add_other_threads_flow(model, st, wk):
     """``wk.u3 += wk.ot_u`` at the nodes that move with the fluid: interior nodes, free
-    ends and free spheres (a held end does not move)."""
+    ends, and free spheres without ``skein_flow`` (with it, a sphere's row takes the flow
+    at its centre, the other threads' included:
+    :func:`filament.kernels.sphere_flow.add_probed_flow`); a held end does
+    not move."""
     N = st.X.shape[0]
     for i in range(1, N - 1):
         for a in range(3):
             wk.u3[i, a] += wk.ot_u[i, a]
+    probed = model.par[P_SKEIN_FLOW] > 0.0
     for e in range(2):
         kind = int(wk.ends[E_KIND + e])
-        if kind == END_FREE or is_free_sphere(kind):
+        if kind == END_FREE or (is_free_sphere(kind) and not probed):
             i = 0 if e == 0 else N - 1
             for a in range(3):
                 wk.u3[i, a] += wk.ot_u[i, a]

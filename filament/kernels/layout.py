@@ -69,7 +69,7 @@ State = namedtuple("State", "X Xp Xpp tau taup V Vp lrem lremp lrempp sends send
 Work = namedtuple("Work", "Xs d1 d2 d3 d4 pts3 u3 J3 seg tang stiff wstar hist blk rhs aug "
                           "Xnew tau_new Xdot wvel T_out end_out ends stencil "
                           "nl_x nl_t nl_f nl_fp nl_v nl_off nl_h "
-                          "ot_u ot_prev ot_x ot_tgt ot_f ot_fp ot_w ot_sph")
+                          "ot_u ot_prev ot_x ot_tgt ot_f ot_fp ot_w ot_sph ot_probe ot_probe_u")
 
 #: per-step end scalars of the step, ``Work.ends`` (their slots are E_*; N_ENDS are used)
 ENDS_SLOTS = 96
@@ -102,6 +102,10 @@ STATE_FIELDS = State._fields
 SPH_LATEST, SPH_BEFORE, SPH_NOW = 0, 1, 2
 #: slots: centre (3), radius, slip (3), strain (9, row by row)
 OT_C, OT_R, OT_SLIP, OT_STRAIN, OT_SLOTS = 0, 3, 4, 7, 16
+#: ``Work.ot_probe[end]``: where the other threads' flow is sampled for a sphere, its centre
+#: and the centre +- PROBE_STEP R along each axis (``ot_probe_u``: the flow there)
+PROBES = 7
+PROBE_STEP = 1e-2
 
 
 def allocate_work(N: int, d: int, nonlocal_sbt: bool = False, others: bool = False) -> Work:
@@ -129,4 +133,5 @@ def allocate_work(N: int, d: int, nonlocal_sbt: bool = False, others: bool = Fal
         ot_u=np.zeros((no, 3)), ot_prev=np.zeros((no, 3)), ot_x=np.zeros((no, 3)), ot_tgt=np.zeros((no, 3)),
         ot_f=np.zeros((no, 3)), ot_fp=np.zeros((no, 3)), ot_w=np.zeros(no),
         ot_sph=np.zeros((3, 2, OT_SLOTS)),
+        ot_probe=np.zeros((2, PROBES, 3)), ot_probe_u=np.zeros((2, PROBES, 3)),
     )

@@ -16,7 +16,10 @@ pull against Stokes drag in the imposed flow at its centre,
     zeta (dc/dt - u(c)) = +-(T_end e - E x_sss),   dc/dt = dx_end/dt + (dR/dt) n,
 
 so the end row of a free sphere takes ``u(c) - (dR/dt) n`` in place of the flow at its
-node (explicit).  The spheres do not see each other's flow.
+node (explicit).  A thread's spheres do not see each other's flow.  With several threads
+acting on each other (kernels/interactions.py) the flow ``u(c)`` and gradient a sphere
+is held or moves in include the other threads' flow at its centre
+(:func:`add_probed_flow`), so its disturbance cancels that flow on its surface too.
 
 The centre's velocity counts the offset's recession ``(dR/dt) n`` but not its turning
 ``R dn/dt``.  Taken explicitly, the turning closes a loop -- end tangent, sphere velocity,
@@ -39,7 +42,8 @@ from .disturbance import add_sphere_disturbance, add_sphere_disturbance_gradient
 from .ends import end_tension_weights
 from .flow import evaluate_flow_at
 from .layout import (E_KIND, E_R, E_SPH, E_TCORR, E_ZETA, END_BEAD, END_FREE, END_PINNED, END_SKEIN,
-                     END_SKEIN_PINNED, P_DT, P_E, P_R0, P_STORED, S_DTPREV, S_DTPREV2, SPH_SLOTS)
+                     END_SKEIN_PINNED, P_DT, P_E, P_OTHERS, P_R0, P_STORED, S_DTPREV, S_DTPREV2,
+                     SPH_SLOTS)
 
 
 #: nodes next to a sphere whose flow gradient gets the sphere's (see add_sphere_flows)
@@ -114,6 +118,24 @@ def sphere_radius_new(par, es, code, e):
 
 
 @njit(cache=True, error_model="numpy")
+def add_probed_flow(wk, e, centre_flow, gradient):
+    """The other threads' flow at sphere e's centre and its gradient (central differences
+    over its probes, kernels/interactions.py), added to the imposed ``centre_flow`` (3,) and ``gradient`` (3, 3):
+    the sphere is then held or moves in the flow of everything else, and its disturbance
+    cancels that flow on its surface too (the first reflection)."""
+    pu = wk.ot_probe_u[e]
+    pr = wk.ot_probe[e]
+    for a in range(3):
+        centre_flow[a] += pu[0, a]
+    for b in range(3):
+        step = pr[1 + 2 * b, b] - pr[2 + 2 * b, b]
+        if step <= 0.0:
+            continue
+        for a in range(3):
+            gradient[a, b] += (pu[1 + 2 * b, a] - pu[2 + 2 * b, a]) / step
+
+
+@njit(cache=True, error_model="numpy")
 def add_sphere_flows(model, st, wk, t, first, ea, eb, eta, h):
     """Add every sphere's disturbance to ``wk.u3`` (and, without bending, its gradient to
     ``wk.J3`` at the NEAR_NODES nodes next to it: the ill-posedness check's scale is the
@@ -145,6 +167,10 @@ def add_sphere_flows(model, st, wk, t, first, ea, eb, eta, h):
             c[e, a] = (X[i, a] if a < d else 0.0) + v[e, a]
             o[e, a] = rate * v[e, a]
     evaluate_flow_at(model.fam, model.fpar, model.tpar, t, c, cu, cJ)
+    if par[P_OTHERS] > 0.0:
+        for e in range(2):
+            if R[e] > 0.0:
+                add_probed_flow(wk, e, cu[e], cJ[e])
     w0, w1 = end_tension_weights()
     E = par[P_E]
     for e in range(2):

@@ -237,7 +237,7 @@ def solve_step(model, st, wk):
             add_sphere_flows(model, st, wk, st.sc[S_T] + dt, first, ea, eb, eta, h_op)
         if par[P_OTHERS] > 0.0:
             # the other threads' flow at this thread's nodes, explicit (kernels/interactions.py)
-            add_other_threads_flow(st, wk)
+            add_other_threads_flow(model, st, wk)
         # ---- 3. the coupled system, solved for the peel speeds' three columns
         assemble(model, st, wk, c0, eta, iso, anis, h_op, h_c, h_t, h_h)
         smallest = solve_coupled(wk, st.code, N, par[P_E])

@@ -33,9 +33,11 @@ from numba import njit
 from numba.typed import List
 
 from .control import LIMIT_POSITIONS, error_norm, pi_step_factor, rejected_step_factor
-from .interactions import (COUPLING_REFUSE, COUPLING_STALL, COUPLING_TOL, MAX_COUPLING_PASSES, exchange_flows,
-                           record_spheres, shift_sphere_records)
-from .layout import (BAD_INTERACTION, D_BADQTY, D_BADVAL, E_HNEW, END_SKEIN, END_SKEIN_PINNED, P_DT, P_DTMAX, P_DTMIN, P_M, P_NONLOCAL,
+from .interactions import (COUPLING_REFUSE, COUPLING_SETTLE_PASSES, COUPLING_STALL, COUPLING_TOL,
+                           MAX_COUPLING_PASSES, exchange_flows, record_spheres,
+                           shift_sphere_records)
+from .layout import (BAD_INTERACTION, D_BADQTY, D_BADVAL, E_HNEW, END_SKEIN, END_SKEIN_PINNED,
+                     P_DT, P_DTMAX, P_DTMIN, P_M, P_NONLOCAL,
                      P_SKEIN_FLOW, S_DTNEXT, S_FIRST, S_LIMIT, S_REJECTED, S_STEPS, S_SUB, S_T,
                      SPH_LATEST, ST_BLOWUP, ST_DEPLETED, ST_OK)
 from .nonlocal_flow import step_ratio_limit
@@ -255,16 +257,20 @@ def solve_all(models, states, works, running, status, interacting, clock):
         return failed
     clock[C_TRIES] += 1.0
     clock[C_SOLVES] += 1.0
-    before = math.inf
+    best = math.inf
+    stalled = 0
     change = 0.0
     event = _any_depleted(status)
-    for _ in range(MAX_COUPLING_PASSES + 1):
+    for p in range(MAX_COUPLING_PASSES + 1):
         change = exchange_flows(models, states, works, running, True)
         if change <= COUPLING_TOL:
             return -1
-        if change > COUPLING_STALL * before:
-            break     # no longer contracting: the solves' own discrete choices dither
-        before = change
+        # no longer contracting, two passes running after the first few (the first passes
+        # need not contract monotonically): the solves' own discrete choices dither
+        stalled = stalled + 1 if change > COUPLING_STALL * best else 0
+        best = min(best, change)
+        if stalled >= 2 and p >= COUPLING_SETTLE_PASSES:
+            break
         failed = _solve_each(models, states, works, running, status)
         clock[C_SOLVES] += 1.0
         if failed >= 0:
