@@ -1,7 +1,8 @@
 """``filament bench interactions``: what it costs for threads to act on each other.
 
 K copies of case B's thread (a held skein, R0 = 50 um, in the uniform 1 m/s stream,
-N nodes each) side by side, their skein centres 0.3 mm apart, after 0.1 s of unraveling
+N nodes each; 1 mm long at the start, so that the node spacing stays above the thread's
+radius, where slender-body theory holds) side by side, their skein centres 0.3 mm apart, after 0.1 s of unraveling
 with both ``[hydrodynamics]`` effects, dt = 2.5e-5 s (the first step of 1e-4 s outruns the
 swing of the outer threads towards their neighbours at 4 x 128).  For each (K, N):
 
@@ -42,7 +43,7 @@ speed = 1.0
 direction = [-1.0, 0.0, 0.0]
 [thread]
 radius = 1.0e-6
-length = 1.0e-4
+length = 1.0e-3
 [head]
 kind = "skein"
 radius = 50e-6

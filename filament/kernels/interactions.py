@@ -69,7 +69,12 @@ from .sphere_flow import sphere_radius_new
 #: less than this fraction of its largest value ...
 COUPLING_TOL = 1e-6
 #: ... within this many solves after the first;
-MAX_COUPLING_PASSES = 12
+MAX_COUPLING_PASSES = 16
+#: the passes are relaxed by Aitken's factor (:func:`relax_flows`), kept within these: the
+#: plain iteration contracted by 0.92 a pass on eight threads 0.3 mm apart (their common
+#: drag reduction, a mode close to 1), and oscillated on their first step (changes 3.6,
+#: 0.74, 1.36, 0.51, ...)
+RELAX_MIN, RELAX_MAX = 0.05, 20.0
 #: the iteration stops early when passes shrink the change by less than this factor
 #: (the solves' discrete choices -- a second linearisation, a backward-Euler retry -- can
 #: make it dither at a level set by the step: measured 4e-3 of the flow, a 2-cycle
@@ -378,9 +383,11 @@ def add_source_flow(model_j, wk_j, targets, out, spin, slip, strain):
 
 @njit(cache=True, error_model="numpy")
 def exchange_flows(models, states, works, running, from_solution):
-    """``works[k].ot_u``: the flow of every other running thread's sources at thread k's
-    targets, for every running thread k (see the module docstring).  Returns how much it
-    changed: the largest change over the largest value, over all threads."""
+    """``works[k].ot_u`` (and its spheres' probes ``ot_probe_u``): the flow of every other
+    running thread's sources at thread k's targets, for every running thread k (see the
+    module docstring); the flow it replaces is kept in ``ot_prev`` / ``ot_probe_prev``
+    (:func:`relax_flows`).  Returns how much the new flow differs from the last: the
+    largest difference over the largest value, over all threads."""
     n = len(models)
     for j in range(n):
         if running[j] != 0:
@@ -393,32 +400,92 @@ def exchange_flows(models, states, works, running, from_solution):
     for k in range(n):
         if running[k] == 0:
             continue
-        u = works[k].ot_u
-        prev = works[k].ot_prev
-        for i in range(u.shape[0]):
-            for a in range(3):
-                prev[i, a] = u[i, a]
-                u[i, a] = 0.0
-        probes = works[k].ot_probe.reshape((2 * PROBES, 3))
-        probe_u = works[k].ot_probe_u.reshape((2 * PROBES, 3))
+        wk = works[k]
+        u = wk.ot_u
+        probe_u = wk.ot_probe_u.reshape((2 * PROBES, 3))
+        _keep(u, wk.ot_prev)
+        _keep(probe_u, wk.ot_probe_prev.reshape((2 * PROBES, 3)))
         sphere_probes = models[k].par[P_SKEIN_FLOW] > 0.0
-        if sphere_probes:
-            for i in range(2 * PROBES):
-                for a in range(3):
-                    probe_u[i, a] = 0.0
         for j in range(n):
             if j == k or running[j] == 0:
                 continue
-            add_source_flow(models[j], works[j], works[k].ot_tgt, u, spin, slip, strain)
+            add_source_flow(models[j], works[j], wk.ot_tgt, u, spin, slip, strain)
             if sphere_probes:
-                add_source_flow(models[j], works[j], probes, probe_u, spin, slip, strain)
-        for i in range(u.shape[0]):
-            for a in range(3):
-                change = max(change, abs(u[i, a] - prev[i, a]))
-                size = max(size, abs(u[i, a]))
+                add_source_flow(models[j], works[j], wk.ot_probe.reshape((2 * PROBES, 3)),
+                                probe_u, spin, slip, strain)
+        c, m = _difference(u, wk.ot_prev)
+        change = max(change, c)
+        size = max(size, m)
+        c, m = _difference(probe_u, wk.ot_probe_prev.reshape((2 * PROBES, 3)))
+        change = max(change, c)
+        size = max(size, m)
     if size == 0.0:
         return 0.0
     return change / size
+
+
+@njit(cache=True, error_model="numpy")
+def _keep(u, prev):
+    for i in range(u.shape[0]):
+        for a in range(3):
+            prev[i, a] = u[i, a]
+            u[i, a] = 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _difference(u, prev):
+    change = 0.0
+    size = 0.0
+    for i in range(u.shape[0]):
+        for a in range(3):
+            change = max(change, abs(u[i, a] - prev[i, a]))
+            size = max(size, abs(u[i, a]))
+    return change, size
+
+
+@njit(cache=True, error_model="numpy")
+def relax_flows(models, works, running, omega, aitken):
+    """Under-relax (or over-relax) the exchange just made: ``u = prev + omega' r`` with
+    the residual ``r = new - prev``, and keep ``r``.  With ``aitken`` the factor is
+    Aitken's (Irons & Tuck 1969; Kuttler & Wall 2008): ``omega' = -omega (r_old . (r - r_old))
+    / |r - r_old|^2`` over all threads' flows, from the residual of the pass before, so a
+    mode that contracts by rho a pass converges in one (omega' = 1/(1 - rho)) and one that
+    oscillates is damped; else ``omega' = omega``.  Returns ``omega'`` (clamped to
+    [RELAX_MIN, RELAX_MAX])."""
+    n = len(models)
+    if aitken:
+        num = 0.0
+        den = 0.0
+        for k in range(n):
+            if running[k] == 0:
+                continue
+            wk = works[k]
+            for u, prev, res in ((wk.ot_u, wk.ot_prev, wk.ot_res),
+                                 (wk.ot_probe_u.reshape((2 * PROBES, 3)),
+                                  wk.ot_probe_prev.reshape((2 * PROBES, 3)),
+                                  wk.ot_probe_res.reshape((2 * PROBES, 3)))):
+                for i in range(u.shape[0]):
+                    for a in range(3):
+                        dr = (u[i, a] - prev[i, a]) - res[i, a]
+                        num += res[i, a] * dr
+                        den += dr * dr
+        if den > 0.0:
+            omega = -omega * num / den
+        omega = min(max(omega, RELAX_MIN), RELAX_MAX)
+    for k in range(n):
+        if running[k] == 0:
+            continue
+        wk = works[k]
+        for u, prev, res in ((wk.ot_u, wk.ot_prev, wk.ot_res),
+                             (wk.ot_probe_u.reshape((2 * PROBES, 3)),
+                              wk.ot_probe_prev.reshape((2 * PROBES, 3)),
+                              wk.ot_probe_res.reshape((2 * PROBES, 3)))):
+            for i in range(u.shape[0]):
+                for a in range(3):
+                    r = u[i, a] - prev[i, a]
+                    res[i, a] = r
+                    u[i, a] = prev[i, a] + omega * r
+    return omega
 
 
 @njit(cache=True, error_model="numpy")

@@ -34,7 +34,7 @@ from numba.typed import List
 
 from .control import LIMIT_POSITIONS, error_norm, pi_step_factor, rejected_step_factor
 from .interactions import (COUPLING_REFUSE, COUPLING_SETTLE_PASSES, COUPLING_STALL, COUPLING_TOL,
-                           MAX_COUPLING_PASSES, exchange_flows, record_spheres,
+                           MAX_COUPLING_PASSES, exchange_flows, record_spheres, relax_flows,
                            shift_sphere_records)
 from .layout import (BAD_INTERACTION, D_BADQTY, D_BADVAL, E_HNEW, END_SKEIN, END_SKEIN_PINNED,
                      P_DT, P_DTMAX, P_DTMIN, P_M, P_NONLOCAL,
@@ -258,6 +258,7 @@ def solve_all(models, states, works, running, status, interacting, clock):
     clock[C_TRIES] += 1.0
     clock[C_SOLVES] += 1.0
     best = math.inf
+    omega = 1.0
     stalled = 0
     change = 0.0
     event = _any_depleted(status)
@@ -265,6 +266,7 @@ def solve_all(models, states, works, running, status, interacting, clock):
         change = exchange_flows(models, states, works, running, True)
         if change <= COUPLING_TOL:
             return -1
+        omega = relax_flows(models, works, running, omega, p > 0)
         # no longer contracting, two passes running after the first few (the first passes
         # need not contract monotonically): the solves' own discrete choices dither
         stalled = stalled + 1 if change > COUPLING_STALL * best else 0
