@@ -90,3 +90,12 @@ def test_tridiagonal_solve_matches_dense(n):
     want = np.linalg.solve(A, rhs)
     tridiagonal_solve(lower, diag, upper, rhs, np.zeros(n))
     assert np.abs(rhs - want).max() <= 1e-12 * np.abs(want).max()
+
+
+def test_written_out_rows_are_their_generators_output():
+    """filament/kernels/banded_rows.py is generated; an edit by hand would be lost (and
+    would no longer be the general path's arithmetic that the generator writes out)."""
+    from pathlib import Path
+
+    from filament.kernels import banded_rows, banded_rows_gen
+    assert Path(banded_rows.__file__).read_text() == banded_rows_gen.source()

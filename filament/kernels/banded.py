@@ -19,6 +19,8 @@ import math
 
 from numba import njit
 
+from .banded_rows import backward_rows_d2, backward_rows_d3, forward_rows_d2, forward_rows_d3
+
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
 def _normalize_row(blk, rhs, i, n, b, ncol, upper):
@@ -156,29 +158,68 @@ def _eliminate(blk, rhs, i, src, t_from, b, m, ncol, upper):
 
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+def _forward_row(blk, rhs, i, n, ncol, lower, upper, b):
+    """Eliminate row i's blocks left of the diagonal, then normalize it; returns the
+    row's relative pivot (0: singular)."""
+    if lower == 2 and i >= 2:
+        _eliminate(blk, rhs, i, i - 2, 0, b, b - 1, ncol, upper)
+    if i >= 1:
+        _eliminate(blk, rhs, i, i - 1, 1, b, b, ncol, upper)
+    return _normalize_row(blk, rhs, i, n, b, ncol, upper)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+def _backward_row(blk, rhs, i, n, ncol, upper, b):
+    """x_i = y_i - U1 x_(i+1) - U2 x_(i+2)."""
+    for u in range(upper):
+        j = i + 1 + u
+        if j >= n:
+            break
+        U = blk[i, 3 + u]
+        for r in range(b):
+            for q in range(ncol):
+                acc = 0.0
+                for c in range(b if (u == 0 or i == 0) else b - 1):
+                    acc += U[r, c] * rhs[j, c, q]
+                rhs[i, r, q] -= acc
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
 def _solve_sized(blk, rhs, n, ncol, lower, upper, b):
     smallest = math.inf
-    for i in range(n):
-        if lower == 2 and i >= 2:
-            _eliminate(blk, rhs, i, i - 2, 0, b, b - 1, ncol, upper)
-        if i >= 1:
-            _eliminate(blk, rhs, i, i - 1, 1, b, b, ncol, upper)
-        p = _normalize_row(blk, rhs, i, n, b, ncol, upper)
+    # rows 3 .. n-3 of a pentadiagonal band are alike (two blocks on either side, the
+    # first row's tension column out of reach): their arithmetic is written out
+    # (one call of the general row each way, so that it is compiled once)
+    interior = upper == 2 and n >= 6
+    first = 3 if interior else n
+    last = n - 3
+    i = 0
+    while i < n:
+        if i == first:
+            if b == 3:
+                smallest = forward_rows_d2(blk, rhs, first, last, ncol, lower, smallest)
+            else:
+                smallest = forward_rows_d3(blk, rhs, first, last, ncol, lower, smallest)
+            if smallest == 0.0:
+                return 0.0
+            i = last + 1
+            continue
+        p = _forward_row(blk, rhs, i, n, ncol, lower, upper, b)
         if p == 0.0:
             return 0.0
         smallest = min(smallest, p)
-    for i in range(n - 2, -1, -1):
-        for u in range(upper):
-            j = i + 1 + u
-            if j >= n:
-                break
-            U = blk[i, 3 + u]
-            for r in range(b):
-                for q in range(ncol):
-                    acc = 0.0
-                    for c in range(b if (u == 0 or i == 0) else b - 1):
-                        acc += U[r, c] * rhs[j, c, q]
-                    rhs[i, r, q] -= acc
+        i += 1
+    i = n - 2
+    while i >= 0:
+        if interior and i == last:
+            if b == 3:
+                backward_rows_d2(blk, rhs, 1, last, ncol)
+            else:
+                backward_rows_d3(blk, rhs, 1, last, ncol)
+            i = 0
+            continue
+        _backward_row(blk, rhs, i, n, ncol, upper, b)
+        i -= 1
     return smallest
 
 

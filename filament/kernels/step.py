@@ -766,8 +766,8 @@ def advance(t_stop, max_steps, model, st, wk):
 def _drop_stale_caches():
     import sys
 
-    from . import (banded, bdf, constraint, control, derivatives, disturbance, ends, flow, layout,
-                   motion, nonlocal_flow, nonlocal_sbt, skein, sphere_flow)
+    from . import (banded, banded_rows, bdf, constraint, control, derivatives, disturbance, ends,
+                   flow, layout, motion, nonlocal_flow, nonlocal_sbt, skein, sphere_flow)
     from .. import laws
     from .cache import drop_stale_caches
     # the multi-thread kernels inline this step too; they are named by their file only
@@ -775,7 +775,7 @@ def _drop_stale_caches():
     from pathlib import Path
     from types import SimpleNamespace
     threads = SimpleNamespace(__file__=str(Path(__file__).with_name("threads.py")))
-    drop_stale_caches([sys.modules[__name__], banded, bdf, constraint, control, derivatives,
+    drop_stale_caches([sys.modules[__name__], banded, banded_rows, bdf, constraint, control, derivatives,
                        disturbance, ends, flow, layout, motion, nonlocal_flow, nonlocal_sbt, skein,
                        sphere_flow, laws, threads])
 
