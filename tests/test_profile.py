@@ -34,3 +34,4 @@ def test_a_small_profile_runs():
 def test_the_workspace_holds_every_end_slot_of_the_step():
     from filament.kernels import layout as KL
     assert KL.ENDS_SLOTS >= KL.N_ENDS
+    assert max(KL.E_KFREE + 1, KL.E_SEGMIN, KL.E_SEGMAX) < KL.ENDS_SLOTS

@@ -30,9 +30,9 @@ from .speed import bench_scene, machine
 
 #: the phases of one step, in the order the step calls them; the sub-phases of the
 #: assembly are timed on their own too (each row is a function the step runs)
-PHASES = ("extrapolate", "extrapolate_ends", "drag_coefficients", "geometry", "flow_at_shape",
-          "history", "frozen_coefficients", "assemble", "solve_coupled", "peel_speeds",
-          "combine", "length_defect", "check_new_state", "commit")
+PHASES = ("extrapolate_with_history", "extrapolate_ends", "drag_coefficients", "geometry",
+          "flow_at_shape", "frozen_coefficients", "assemble", "solve_coupled", "peel_speeds",
+          "combine", "segment_extremes", "check_new_state", "commit")
 SUBPHASES = {"assemble": ("node_rows", "end_row", "constraint_rows")}
 
 
@@ -74,13 +74,13 @@ def _phase_calls(f: Filament):
         st.diag[...] = diag
 
     return {
-        "extrapolate": lambda: S.extrapolate(st, wk, False, 2.0, 1.0),
+        "extrapolate_with_history": lambda: S.extrapolate_with_history(st, wk, False, 2.0, 1.0,
+                                                                       1.0 / dt, 2.0, 0.5),
         "extrapolate_ends": lambda: S.extrapolate_ends(par, st, es, False, dt, 1.0, 2.0, 1.0,
                                                        False),
         "drag_coefficients": lambda: S.drag_coefficients(par, st.code, es, h, N),
         "geometry": lambda: S.geometry(wk),
         "flow_at_shape": lambda: S.flow_at_shape(m, wk, float(st.sc[KL.S_T])),
-        "history": lambda: S.history(st, wk, 1.0 / dt, False, 2.0, 0.5),
         "frozen_coefficients": lambda: S.frozen_coefficients(m, st, wk, False, 2.0, 1.0, iso,
                                                              False),
         "assemble": lambda: S.assemble(m, st, wk, c0, eta, iso, anis, h, h, 0.0, 0.0),
@@ -96,7 +96,7 @@ def _phase_calls(f: Filament):
         "solve_coupled": solve,
         "peel_speeds": lambda: S.peel_speeds(par, st, wk, es, eta),
         "combine": lambda: S.combine(wk, es[KL.E_V], es[KL.E_V + 1]),
-        "length_defect": lambda: S.length_defect(wk.Xnew, h),
+        "segment_extremes": lambda: S.segment_extremes(wk.Xnew),
         "check_new_state": check,
         "commit": commit,
         "_copy": copy_only,

@@ -88,6 +88,9 @@ E_SPH, SPH_SLOTS = 48, 42
 #: a free end's transverse stiffness (two entries; see ends.free_end_stiffness), after the
 #: spheres' scratch: written by every step before it is read
 E_KFREE = 90
+#: the new shape's smallest and largest squared segment length, from solve_step for the
+#: length error that commit_step records
+E_SEGMIN, E_SEGMAX = 92, 93
 
 
 #: State fields a checkpoint saves

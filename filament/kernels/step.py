@@ -44,8 +44,8 @@ from .layout import (BAD_PEEL, BAD_POSITION, BAD_STEP, BAD_TENSION, D_BADNODE, D
                      P_SKEIN_FLOW, P_STORED, S_DTPREV, S_DTPREV2, S_FIRST, S_STEPS, S_SUB, S_T,
                      ST_BLOWUP, ST_DEPLETED, ST_ILLPOSED, ST_OK, ST_SINGULAR, E_A, E_ALPHA, E_B,
                      E_C0, E_DEPL, E_ETA, E_FIRST, E_HA, E_HB, E_HNEW, E_KFREE, E_KIND, E_LNEXT,
-                     E_MEXP, E_NEXPL, E_PEEL, E_PRESCRIBED, E_R, E_TCORR, E_TDEP, E_V, E_VEXPL, E_VFIX,
-                     E_VSTAR, E_W, E_ZETA, N_ENDS)
+                     E_MEXP, E_NEXPL, E_PEEL, E_PRESCRIBED, E_R, E_SEGMAX, E_SEGMIN, E_TCORR,
+                     E_TDEP, E_V, E_VEXPL, E_VFIX, E_VSTAR, E_W, E_ZETA, N_ENDS)
 from .motion import node_rows
 from .nonlocal_flow import add_nonlocal_flow
 from .sphere_flow import add_sphere_flows
@@ -87,6 +87,27 @@ def extrapolate(st, wk, first, ea, eb):
     else:
         for k in range(N * d):
             xsf[k] = ea * xf[k] - eb * xpf[k]
+
+
+@njit(cache=True, error_model="numpy")
+def extrapolate_with_history(st, wk, first, ea, eb, idt, ha, hb):
+    """:func:`extrapolate` and :func:`history` in one pass over ``X^n`` and ``X^(n-1)``."""
+    N, d = st.X.shape
+    xf = st.X.reshape(-1)
+    xpf = st.Xp.reshape(-1)
+    xsf = wk.Xs.reshape(-1)
+    hf = wk.hist.reshape(-1)
+    if first:
+        for k in range(N * d):
+            x = xf[k]
+            xsf[k] = x
+            hf[k] = bdf_history(x, xpf[k], idt, True, ha, hb)
+    else:
+        for k in range(N * d):
+            x = xf[k]
+            xp = xpf[k]
+            xsf[k] = ea * x - eb * xp
+            hf[k] = bdf_history(x, xp, idt, False, ha, hb)
 
 
 @njit(cache=True, error_model="numpy")
@@ -210,6 +231,8 @@ def solve_step(model, st, wk):
     geometry_passes = 0
     nonlocal_passes = 0
     defect = 0.0
+    seg_min = 0.0
+    seg_max = 0.0
     eta = 0.0
     h_new = 0.0
     for attempt in range(16):
@@ -217,15 +240,16 @@ def solve_step(model, st, wk):
         w = eb    # the step ratio dt / dt_prev (0 for backward Euler)
         c0 = 1.0 / dt if first else c0dt * (1.0 / dt)
         # ---- 1. the point of linearisation at t^(n+1): shape, ends, segment length
-        if not xstar_given:
-            extrapolate(st, wk, first, ea, eb)
+        if xstar_given:
+            history(st, wk, 1.0 / dt, first, ha, hb)
+        else:
+            extrapolate_with_history(st, wk, first, ea, eb, 1.0 / dt, ha, hb)
         h_c, h_t, h_h = extrapolate_ends(par, st, es, first, dt, w, ea, eb, vstar_given)
         h_op = segment_length(h_c, h_t, h_h, es[E_VSTAR], es[E_VSTAR + 1])
         eta, iso, anis = drag_coefficients(par, st.code, es, h_op, N)
         # ---- 2. geometry and flow there, the history, the frozen coefficients
         geometry(wk)
         flow_at_shape(model, wk, st.sc[S_T] + dt)
-        history(st, wk, 1.0 / dt, first, ha, hb)
         frozen_coefficients(model, st, wk, first, ea, eb, iso, predictor)
         if par[P_NONLOCAL] > 0.0:
             # the thread's own flow, explicit: -K[f*] / (8 pi mu) (kernels/nonlocal_flow.py)
@@ -265,7 +289,8 @@ def solve_step(model, st, wk):
         # ---- 5. the new shape, and whether to linearise again about it
         h_new = segment_length(h_c, h_t, h_h, V[0], V[1])
         combine(wk, V[0], V[1])
-        defect = length_defect(wk.Xnew, h_new)
+        seg_min, seg_max = segment_extremes(wk.Xnew)
+        defect = relative_length_error(seg_min, seg_max, h_new)
         if (defect > RELINEARISE_DEFECT and geometry_passes < MAX_GEOMETRY_PASSES
                 and math.isfinite(defect)):
             geometry_passes += 1
@@ -282,6 +307,8 @@ def solve_step(model, st, wk):
     status = check_new_state(par, st, wk, eta, h_new, defect)
     if status == ST_OK or status == ST_DEPLETED:
         hand_to_commit(es, first, eta, h_new, c0, ha, hb, w)
+        es[E_SEGMIN] = seg_min
+        es[E_SEGMAX] = seg_max
     return status
 
 
@@ -515,10 +542,17 @@ def prescribed_speeds(st, es, dt):
 
 
 @njit(cache=True, error_model="numpy")
+def relative_length_error(smin, smax, h):
+    """The largest relative deviation from the length h of segments whose squared
+    lengths lie in [smin, smax]."""
+    return max(math.sqrt(smax) / h - 1.0, 1.0 - math.sqrt(smin) / h)
+
+
+@njit(cache=True, error_model="numpy")
 def length_defect(X, h):
     """The largest relative deviation of a segment of ``X`` from the length h."""
     smin, smax = segment_extremes(X)
-    return max(math.sqrt(smax) / h - 1.0, 1.0 - math.sqrt(smin) / h)
+    return relative_length_error(smin, smax, h)
 
 
 @njit(cache=True, error_model="numpy")
@@ -685,9 +719,8 @@ def commit(model, st, wk, first, eta, h_new, status, c0, ha, hb, w):
     sc[S_DTPREV] = dt
     sc[S_STEPS] += 1.0
     sc[S_FIRST] = 1.0 if status == ST_DEPLETED else 0.0
-    hn = L_new / (N - 1)
-    smin, smax = segment_extremes(st.X)
-    err = max(math.sqrt(smax) / hn - 1.0, 1.0 - math.sqrt(smin) / hn)
+    # the new shape's segment extremes, as solve_step found them (X is that shape now)
+    err = relative_length_error(es[E_SEGMIN], es[E_SEGMAX], L_new / (N - 1))
     diag[D_LENERR] = err
     diag[D_MAXLENERR] = max(diag[D_MAXLENERR], err)
 
@@ -715,7 +748,13 @@ def whole_step(model, st, wk):
                 if qp > qn and qn <= SUB_TRIGGER * (qp - qn):
                     sub = True
     if not sub:
-        return step(model, st, wk)
+        # solve_step and commit_step called here rather than through step: one call
+        # level less, whose arguments (every array of the model, state and workspace)
+        # cost about half a microsecond a step
+        status = solve_step(model, st, wk)
+        if status == ST_OK or status == ST_DEPLETED:
+            commit_step(model, st, wk, status)
+        return status
     if sc[S_SUB] == 0.0:
         sc[S_FIRST] = 1.0  # entering: the history's spacing changes
     sc[S_SUB] = 1.0
