@@ -9,8 +9,18 @@ blocks of size ``b = d + 1``: ``blk[i, t]`` is the block at (i, i + t - 2).
 It is block Gaussian elimination without pivoting between blocks (the node rows
 are dominated by ``c0 I + E/(eta h^4) M``); each diagonal block is a saddle block
 (a constraint row has no tension entry of its own, so its diagonal starts at zero),
-inverted through its motion part and the Schur complement, which needs no pivoting.  Block elimination keeps the band (no fill outside it), which a Schur
-complement onto the tensions would not: the position operator's inverse is dense.
+inverted through its motion part and the Schur complement, which needs no pivoting.
+Block elimination keeps the band (no fill outside it), which a Schur complement onto
+the tensions would not: the position operator's inverse is dense.
+
+The rows 3 .. n-3 of a pentadiagonal band are all alike (two blocks on either side, and
+the first row's tension column out of reach); :mod:`.banded_rows` has their arithmetic
+written out for d = 2 and 3, with the two finished rows each row needs held in local
+variables rather than read back from ``blk`` (the general path below updates the blocks
+through views of one array, so every store may alias every later load).  The two paths
+do the same operations in the same order; neither contracts multiply-adds (the helpers
+are inlined into :func:`block_banded_solve`, which is compiled without ``fastmath``),
+so their results are identical to the bit.
 
 :func:`tridiagonal_solve` (three right-hand sides) is kept for the scalar tension
 problems of the benchmarks and tests.
