@@ -9,8 +9,18 @@ blocks of size ``b = d + 1``: ``blk[i, t]`` is the block at (i, i + t - 2).
 It is block Gaussian elimination without pivoting between blocks (the node rows
 are dominated by ``c0 I + E/(eta h^4) M``); each diagonal block is a saddle block
 (a constraint row has no tension entry of its own, so its diagonal starts at zero),
-inverted through its motion part and the Schur complement, which needs no pivoting.  Block elimination keeps the band (no fill outside it), which a Schur
-complement onto the tensions would not: the position operator's inverse is dense.
+inverted through its motion part and the Schur complement, which needs no pivoting.
+Block elimination keeps the band (no fill outside it), which a Schur complement onto
+the tensions would not: the position operator's inverse is dense.
+
+The rows 3 .. n-3 of a pentadiagonal band are all alike (two blocks on either side, and
+the first row's tension column out of reach); :mod:`.banded_rows` has their arithmetic
+written out for d = 2 and 3, with the two finished rows each row needs held in local
+variables rather than read back from ``blk`` (the general path below updates the blocks
+through views of one array, so every store may alias every later load).  The two paths
+do the same operations in the same order; neither contracts multiply-adds (the helpers
+are inlined into :func:`block_banded_solve`, which is compiled without ``fastmath``),
+so their results are identical to the bit.
 
 :func:`tridiagonal_solve` (three right-hand sides) is kept for the scalar tension
 problems of the benchmarks and tests.
@@ -18,6 +28,8 @@ problems of the benchmarks and tests.
 import math
 
 from numba import njit
+
+from .banded_rows import backward_rows_d2, backward_rows_d3, forward_rows_d2, forward_rows_d3
 
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
@@ -156,29 +168,68 @@ def _eliminate(blk, rhs, i, src, t_from, b, m, ncol, upper):
 
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+def _forward_row(blk, rhs, i, n, ncol, lower, upper, b):
+    """Eliminate row i's blocks left of the diagonal, then normalize it; returns the
+    row's relative pivot (0: singular)."""
+    if lower == 2 and i >= 2:
+        _eliminate(blk, rhs, i, i - 2, 0, b, b - 1, ncol, upper)
+    if i >= 1:
+        _eliminate(blk, rhs, i, i - 1, 1, b, b, ncol, upper)
+    return _normalize_row(blk, rhs, i, n, b, ncol, upper)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+def _backward_row(blk, rhs, i, n, ncol, upper, b):
+    """x_i = y_i - U1 x_(i+1) - U2 x_(i+2)."""
+    for u in range(upper):
+        j = i + 1 + u
+        if j >= n:
+            break
+        U = blk[i, 3 + u]
+        for r in range(b):
+            for q in range(ncol):
+                acc = 0.0
+                for c in range(b if (u == 0 or i == 0) else b - 1):
+                    acc += U[r, c] * rhs[j, c, q]
+                rhs[i, r, q] -= acc
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
 def _solve_sized(blk, rhs, n, ncol, lower, upper, b):
     smallest = math.inf
-    for i in range(n):
-        if lower == 2 and i >= 2:
-            _eliminate(blk, rhs, i, i - 2, 0, b, b - 1, ncol, upper)
-        if i >= 1:
-            _eliminate(blk, rhs, i, i - 1, 1, b, b, ncol, upper)
-        p = _normalize_row(blk, rhs, i, n, b, ncol, upper)
+    # rows 3 .. n-3 of a pentadiagonal band are alike (two blocks on either side, the
+    # first row's tension column out of reach): their arithmetic is written out
+    # (one call of the general row each way, so that it is compiled once)
+    interior = upper == 2 and n >= 6
+    first = 3 if interior else n
+    last = n - 3
+    i = 0
+    while i < n:
+        if i == first:
+            if b == 3:
+                smallest = forward_rows_d2(blk, rhs, first, last, ncol, lower, smallest)
+            else:
+                smallest = forward_rows_d3(blk, rhs, first, last, ncol, lower, smallest)
+            if smallest == 0.0:
+                return 0.0
+            i = last + 1
+            continue
+        p = _forward_row(blk, rhs, i, n, ncol, lower, upper, b)
         if p == 0.0:
             return 0.0
         smallest = min(smallest, p)
-    for i in range(n - 2, -1, -1):
-        for u in range(upper):
-            j = i + 1 + u
-            if j >= n:
-                break
-            U = blk[i, 3 + u]
-            for r in range(b):
-                for q in range(ncol):
-                    acc = 0.0
-                    for c in range(b if (u == 0 or i == 0) else b - 1):
-                        acc += U[r, c] * rhs[j, c, q]
-                    rhs[i, r, q] -= acc
+        i += 1
+    i = n - 2
+    while i >= 0:
+        if interior and i == last:
+            if b == 3:
+                backward_rows_d2(blk, rhs, 1, last, ncol)
+            else:
+                backward_rows_d3(blk, rhs, 1, last, ncol)
+            i = 0
+            continue
+        _backward_row(blk, rhs, i, n, ncol, upper, b)
+        i -= 1
     return smallest
 
 
