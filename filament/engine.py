@@ -32,8 +32,10 @@ from .scene import Scene, SceneError
 __all__ = ["Filament", "check_scene", "simulate", "initial_centreline"]
 
 _END_CODES = {"free": KL.END_FREE, "pinned": KL.END_PINNED}
-#: the smallest step of an error-controlled run without numerics.dt_min, in run.t_end
-DT_FLOOR = 1e-12
+#: the smallest step of an error-controlled run without numerics.dt_min, in run.t_end (some
+#: 100 units in the last place of t: a free skein's last moments before depletion took
+#: steps below 3e-12 s of a 3 s run, so 1e-12 was too high)
+DT_FLOOR = 1e-14
 
 _QUANTITY = {KL.BAD_TENSION: "tension", KL.BAD_PEEL: "peel speed", KL.BAD_POSITION: "position"}
 

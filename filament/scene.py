@@ -400,7 +400,7 @@ class Numerics:
                           doc="absolute local error of the positions per step (with rtol)")
     dt_min: float = setting(0.0, "number", lo=0.0, unit="s",
                             doc="smallest step the controller may take (a run that needs a "
-                                "smaller one stops with status blowup); 0: 1e-12 of run.t_end")
+                                "smaller one stops with status blowup); 0: 1e-14 of run.t_end")
     dt_max: float | None = setting(None, "number", lo=0.0, lo_open=True, unit="s",
                                    default_text="run.t_end", doc="largest step the controller may take")
     integrator: str = setting("bdf2", "string", choices=INTEGRATORS, doc="time integrator")

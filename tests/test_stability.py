@@ -531,7 +531,7 @@ def test_stiff_wavy_thread_relaxes_with_steps_far_longer_than_its_relaxation():
 def test_error_control_stops_at_its_floor_with_advice(tmp_path, capsys):
     """A skein of the time-periodic cellular flow whose long thread folds back against it at
     the grid scale (docs/mixing.md, member 3): with error control and no numerics.dt_min the
-    controller asks for ever smaller steps there.  It stops at the floor, 1e-12 of run.t_end,
+    controller asks for ever smaller steps there.  It stops at the floor, 1e-14 of run.t_end,
     with exit 3 and advice, instead of driving dt to 1e-84 s into a singular solve."""
     from filament.cli import main
 
@@ -543,6 +543,6 @@ def test_error_control_stops_at_its_floor_with_advice(tmp_path, capsys):
     err = capsys.readouterr().err
     summary = json.loads((out / "summary.json").read_text())
     assert rc == 3 and summary["status"] == "blowup"
-    assert "needs a step below 1e-12 s" in summary["stop_reason"]
+    assert "needs a step below 1e-14 s" in summary["stop_reason"]
     assert "more numerics.nodes" in summary["stop_reason"] and "singular" not in err
-    assert summary["dt_min"] >= 1e-12
+    assert summary["dt_min"] >= 1e-14
