@@ -2,7 +2,7 @@
 
 K copies of case B's thread (a held skein, R0 = 50 um, in the uniform 1 m/s stream,
 N nodes each; 1 mm long at the start, so that the node spacing stays above the thread's
-radius, where slender-body theory holds) side by side, their skein centres 0.3 mm apart, after 0.1 s of unraveling
+radius, where slender-body theory holds) side by side, their skein centres 0.5 mm apart, after 0.1 s of unraveling
 with both ``[hydrodynamics]`` effects, dt = 2.5e-5 s (the first step of 1e-4 s outruns the
 swing of the outer threads towards their neighbours at 4 x 128).  For each (K, N):
 
@@ -67,7 +67,7 @@ def pair_scene(threads: int, nodes: int, effects: bool = True):
 
     text = _SCENE.format(nodes=nodes, on=str(effects).lower())
     for k in range(threads):
-        text += f'[[threads]]\nname = "t{k}"\nthread = {{ head_at = [0.0, {3e-4 * k:.6e}] }}\n'
+        text += f'[[threads]]\nname = "t{k}"\nthread = {{ head_at = [0.0, {5e-4 * k:.6e}] }}\n'
     return parse_scene(tomllib.loads(text))
 
 
@@ -140,7 +140,7 @@ def main(argv=None) -> int:
     rows = [measure(k, n, args.rounds) for k, n in cases]
     print(f"# filament bench interactions: {platform.processor() or platform.machine()}, python "
           f"{platform.python_version()}, numpy {np.__version__}; process CPU time, best of "
-          f"{args.rounds}; case B skeins 0.3 mm apart after 0.1 s, both effects")
+          f"{args.rounds}; case B skeins 0.5 mm apart after 0.1 s, both effects")
     print(table(rows))
     return 0
 

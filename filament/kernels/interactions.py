@@ -70,11 +70,12 @@ from .sphere_flow import sphere_radius_new
 COUPLING_TOL = 1e-6
 #: ... within this many solves after the first;
 MAX_COUPLING_PASSES = 16
-#: the passes are relaxed by Aitken's factor (:func:`relax_flows`), kept within these: the
-#: plain iteration contracted by 0.92 a pass on eight threads 0.3 mm apart (their common
-#: drag reduction, a mode close to 1), and oscillated on their first step (changes 3.6,
-#: 0.74, 1.36, 0.51, ...)
-RELAX_MIN, RELAX_MAX = 0.05, 20.0
+#: a pass whose change is larger than the one before halves the relaxation of the next
+#: (down to this): the first step of eight threads 0.3 mm apart, the flows of all of them
+#: starting at once, oscillated (changes 3.6, 0.74, 1.36, 0.51, ... contracting 0.78 a pass
+#: undamped; 0.45 a pass at relaxation 1/2).  (Aitken's dynamic relaxation was tried: it
+#: made the iteration erratic where the solves' own discrete choices add noise.)
+MIN_RELAXATION = 0.25
 #: the iteration stops early when passes shrink the change by less than this factor
 #: (the solves' discrete choices -- a second linearisation, a backward-Euler retry -- can
 #: make it dither at a level set by the step: measured 4e-3 of the flow, a 2-cycle
@@ -444,48 +445,21 @@ def _difference(u, prev):
 
 
 @njit(cache=True, error_model="numpy")
-def relax_flows(models, works, running, omega, aitken):
-    """Under-relax (or over-relax) the exchange just made: ``u = prev + omega' r`` with
-    the residual ``r = new - prev``, and keep ``r``.  With ``aitken`` the factor is
-    Aitken's (Irons & Tuck 1969; Kuttler & Wall 2008): ``omega' = -omega (r_old . (r - r_old))
-    / |r - r_old|^2`` over all threads' flows, from the residual of the pass before, so a
-    mode that contracts by rho a pass converges in one (omega' = 1/(1 - rho)) and one that
-    oscillates is damped; else ``omega' = omega``.  Returns ``omega'`` (clamped to
-    [RELAX_MIN, RELAX_MAX])."""
-    n = len(models)
-    if aitken:
-        num = 0.0
-        den = 0.0
-        for k in range(n):
-            if running[k] == 0:
-                continue
-            wk = works[k]
-            for u, prev, res in ((wk.ot_u, wk.ot_prev, wk.ot_res),
-                                 (wk.ot_probe_u.reshape((2 * PROBES, 3)),
-                                  wk.ot_probe_prev.reshape((2 * PROBES, 3)),
-                                  wk.ot_probe_res.reshape((2 * PROBES, 3)))):
-                for i in range(u.shape[0]):
-                    for a in range(3):
-                        dr = (u[i, a] - prev[i, a]) - res[i, a]
-                        num += res[i, a] * dr
-                        den += dr * dr
-        if den > 0.0:
-            omega = -omega * num / den
-        omega = min(max(omega, RELAX_MIN), RELAX_MAX)
-    for k in range(n):
+def relax_flows(models, works, running, omega):
+    """Under-relax the exchange just made: ``u = prev + omega (new - prev)`` for every
+    running thread's flows (``omega = 1``: the new flow)."""
+    if omega == 1.0:
+        return
+    for k in range(len(models)):
         if running[k] == 0:
             continue
         wk = works[k]
-        for u, prev, res in ((wk.ot_u, wk.ot_prev, wk.ot_res),
-                             (wk.ot_probe_u.reshape((2 * PROBES, 3)),
-                              wk.ot_probe_prev.reshape((2 * PROBES, 3)),
-                              wk.ot_probe_res.reshape((2 * PROBES, 3)))):
+        for u, prev in ((wk.ot_u, wk.ot_prev),
+                        (wk.ot_probe_u.reshape((2 * PROBES, 3)),
+                         wk.ot_probe_prev.reshape((2 * PROBES, 3)))):
             for i in range(u.shape[0]):
                 for a in range(3):
-                    r = u[i, a] - prev[i, a]
-                    res[i, a] = r
-                    u[i, a] = prev[i, a] + omega * r
-    return omega
+                    u[i, a] = prev[i, a] + omega * (u[i, a] - prev[i, a])
 
 
 @njit(cache=True, error_model="numpy")

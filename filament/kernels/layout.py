@@ -69,8 +69,7 @@ State = namedtuple("State", "X Xp Xpp tau taup V Vp lrem lremp lrempp sends send
 Work = namedtuple("Work", "Xs d1 d2 d3 d4 pts3 u3 J3 seg tang stiff wstar hist blk rhs aug "
                           "Xnew tau_new Xdot wvel T_out end_out ends stencil "
                           "nl_x nl_t nl_f nl_fp nl_v nl_off nl_h "
-                          "ot_u ot_prev ot_res ot_x ot_tgt ot_f ot_fp ot_w ot_sph ot_probe ot_probe_u ot_probe_prev "
-                          "ot_probe_res")
+                          "ot_u ot_prev ot_x ot_tgt ot_f ot_fp ot_w ot_sph ot_probe ot_probe_u ot_probe_prev")
 
 #: per-step end scalars of the step, ``Work.ends`` (their slots are E_*; N_ENDS are used)
 ENDS_SLOTS = 96
@@ -134,9 +133,9 @@ def allocate_work(N: int, d: int, nonlocal_sbt: bool = False, others: bool = Fal
         nl_x=np.zeros((nn, 3)), nl_t=np.zeros((nn, 3)), nl_f=np.zeros((nn, 3)),
         nl_fp=np.zeros((nn, 3)), nl_v=np.zeros((nn, 3)),
         nl_off=np.array([0, nn], np.int64), nl_h=np.zeros(1),
-        ot_u=np.zeros((no, 3)), ot_prev=np.zeros((no, 3)), ot_res=np.zeros((no, 3)), ot_x=np.zeros((no, 3)), ot_tgt=np.zeros((no, 3)),
+        ot_u=np.zeros((no, 3)), ot_prev=np.zeros((no, 3)), ot_x=np.zeros((no, 3)), ot_tgt=np.zeros((no, 3)),
         ot_f=np.zeros((no, 3)), ot_fp=np.zeros((no, 3)), ot_w=np.zeros(no),
         ot_sph=np.zeros((3, 2, OT_SLOTS)),
         ot_probe=np.zeros((2, PROBES, 3)), ot_probe_u=np.zeros((2, PROBES, 3)),
-        ot_probe_prev=np.zeros((2, PROBES, 3)), ot_probe_res=np.zeros((2, PROBES, 3)),
+        ot_probe_prev=np.zeros((2, PROBES, 3)),
     )
