@@ -69,13 +69,11 @@ from .sphere_flow import sphere_radius_new
 #: less than this fraction of its largest value ...
 COUPLING_TOL = 1e-6
 #: ... within this many solves after the first;
-MAX_COUPLING_PASSES = 16
-#: a pass whose change is larger than the one before halves the relaxation of the next
-#: (down to this): the first step of eight threads 0.3 mm apart, the flows of all of them
-#: starting at once, oscillated (changes 3.6, 0.74, 1.36, 0.51, ... contracting 0.78 a pass
-#: undamped; 0.45 a pass at relaxation 1/2).  (Aitken's dynamic relaxation was tried: it
-#: made the iteration erratic where the solves' own discrete choices add noise.)
-MIN_RELAXATION = 0.25
+MAX_COUPLING_PASSES = 12
+#: (relaxing the passes was tried: halving the relaxation when a pass grows, and Aitken's
+#: dynamic relaxation; on the case-B pair 150 um apart both slowed the iteration or made
+#: it erratic where the solves' own discrete choices add noise, and the run stopped where
+#: the plain passes converge)
 #: the iteration stops early when passes shrink the change by less than this factor
 #: (the solves' discrete choices -- a second linearisation, a backward-Euler retry -- can
 #: make it dither at a level set by the step: measured 4e-3 of the flow, a 2-cycle
@@ -386,8 +384,8 @@ def add_source_flow(model_j, wk_j, targets, out, spin, slip, strain):
 def exchange_flows(models, states, works, running, from_solution):
     """``works[k].ot_u`` (and its spheres' probes ``ot_probe_u``): the flow of every other
     running thread's sources at thread k's targets, for every running thread k (see the
-    module docstring); the flow it replaces is kept in ``ot_prev`` / ``ot_probe_prev``
-    (:func:`relax_flows`).  Returns how much the new flow differs from the last: the
+    module docstring); the flow it replaces is kept in ``ot_prev`` / ``ot_probe_prev``.
+    Returns how much the new flow differs from the last: the
     largest difference over the largest value, over all threads."""
     n = len(models)
     for j in range(n):
@@ -442,24 +440,6 @@ def _difference(u, prev):
             change = max(change, abs(u[i, a] - prev[i, a]))
             size = max(size, abs(u[i, a]))
     return change, size
-
-
-@njit(cache=True, error_model="numpy")
-def relax_flows(models, works, running, omega):
-    """Under-relax the exchange just made: ``u = prev + omega (new - prev)`` for every
-    running thread's flows (``omega = 1``: the new flow)."""
-    if omega == 1.0:
-        return
-    for k in range(len(models)):
-        if running[k] == 0:
-            continue
-        wk = works[k]
-        for u, prev in ((wk.ot_u, wk.ot_prev),
-                        (wk.ot_probe_u.reshape((2 * PROBES, 3)),
-                         wk.ot_probe_prev.reshape((2 * PROBES, 3)))):
-            for i in range(u.shape[0]):
-                for a in range(3):
-                    u[i, a] = prev[i, a] + omega * (u[i, a] - prev[i, a])
 
 
 @njit(cache=True, error_model="numpy")

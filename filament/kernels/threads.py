@@ -34,8 +34,8 @@ from numba.typed import List
 
 from .control import LIMIT_POSITIONS, error_norm, pi_step_factor, rejected_step_factor
 from .interactions import (COUPLING_REFUSE, COUPLING_SETTLE_PASSES, COUPLING_STALL, COUPLING_TOL,
-                           MAX_COUPLING_PASSES, MIN_RELAXATION, exchange_flows, record_spheres,
-                           relax_flows, shift_sphere_records)
+                           MAX_COUPLING_PASSES, exchange_flows, record_spheres,
+                           shift_sphere_records)
 from .layout import (BAD_INTERACTION, D_BADQTY, D_BADVAL, E_HNEW, END_SKEIN, END_SKEIN_PINNED,
                      P_DT, P_DTMAX, P_DTMIN, P_M, P_NONLOCAL,
                      P_SKEIN_FLOW, S_DTNEXT, S_FIRST, S_LIMIT, S_REJECTED, S_STEPS, S_SUB, S_T,
@@ -258,8 +258,6 @@ def solve_all(models, states, works, running, status, interacting, clock):
     clock[C_TRIES] += 1.0
     clock[C_SOLVES] += 1.0
     best = math.inf
-    last = math.inf
-    omega = 1.0
     stalled = 0
     change = 0.0
     event = _any_depleted(status)
@@ -267,10 +265,6 @@ def solve_all(models, states, works, running, status, interacting, clock):
         change = exchange_flows(models, states, works, running, True)
         if change <= COUPLING_TOL:
             return -1
-        if change > last:
-            omega = max(0.5 * omega, MIN_RELAXATION)
-        last = change
-        relax_flows(models, works, running, omega)
         # no longer contracting, two passes running after the first few (the first passes
         # need not contract monotonically): the solves' own discrete choices dither
         stalled = stalled + 1 if change > COUPLING_STALL * best else 0
