@@ -103,8 +103,8 @@ def source_coefficients(model, st):
 @njit(cache=True, error_model="numpy")
 def thread_sources(model, st, wk, from_solution):
     """This thread's points ``ot_x``, force density ``ot_f`` and spheres
-    ``ot_sph[SPH_NOW]`` at t^(n+1); its targets ``ot_tgt`` (its points, with a free
-    sphere's end at the sphere's centre).
+    ``ot_sph[SPH_NOW]`` at t^(n+1); its targets ``ot_tgt`` (its points) and, with
+    ``skein_flow``, its spheres' probes ``ot_probe``.
 
     ``from_solution``: from the step just solved (``Xnew``, ``tau_new``, the spheres of that
     solve), else extrapolated from the state and the sphere records."""
