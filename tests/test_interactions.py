@@ -194,7 +194,7 @@ def test_error_controlled_pair_delivers_its_tolerance():
     """The slow-flow pair of the order test with error control, rtol = 1e-3 .. 1e-5:
     thread a at t = 20 ms (dense output) within 10 rtol of the thread's length of the
     fixed-step run at dt = 2.5e-5 s (docs/accuracy-adaptive.md's bound for one thread;
-    measured 1.9, 0.29, 0.39 rtol)."""
+    measured 0.095, 0.16, 0.23 rtol)."""
     from dataclasses import replace
 
     def scene(dt):
