@@ -114,12 +114,13 @@ _COLS = ("scene", "variant", "t50", "t_dep", "rel_t50", "rel_t_dep", "steps", "w
          "ms_per_step", "status")
 
 
-def _write_csv(path: Path, rows: list[dict]) -> None:
+def _write_csv(path: Path, rows: list[dict], cols=_COLS) -> None:
+    """The rows' ``cols`` as CSV (None: an empty cell)."""
     with open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
-        w.writerow(_COLS)
+        w.writerow(cols)
         for r in rows:
-            w.writerow(["" if r[c] is None else r[c] for c in _COLS])
+            w.writerow(["" if r[c] is None else r[c] for c in cols])
 
 
 def _fmt(v, spec):

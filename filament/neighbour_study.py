@@ -16,7 +16,6 @@ against d / R0, one line per variant, the single thread's as dotted levels).
 from __future__ import annotations
 
 import copy
-import csv
 import math
 import sys
 import time
@@ -24,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .hydro_study import T_END_FACTOR, T_TARGET, VARIANTS, variant_scene
+from .hydro_study import T_END_FACTOR, T_TARGET, VARIANTS, _fmt, _write_csv, variant_scene
 from .scene import Scene, SceneError, load_scene, one_thread, parse_scene
 
 __all__ = ["pair_scene", "neighbour_study"]
@@ -110,7 +109,7 @@ def neighbour_study(scene: Scene, separations, out: str | Path, variants=tuple(V
                              alone_ms_per_step=1e3 * alone["wall_time_s"] / max(1, alone["steps"]),
                              status=s["status"] if s["exit_status"] else
                              ("depleted" if s["depleted"] else s.get("stop_reason", ""))))
-    _write_csv(out / "neighbours.csv", rows)
+    _write_csv(out / "neighbours.csv", rows, _COLS)
     _write_markdown(out / "neighbours.md", rows, scene, R0)
     _plot(out / "neighbours.png", rows, scene.name)
     return rows
@@ -118,18 +117,6 @@ def neighbour_study(scene: Scene, separations, out: str | Path, variants=tuple(V
 
 _COLS = ("variant", "d_over_R0", "d", "t50", "t50_b", "t_dep", "alone_t50", "rel_t50", "steps",
          "t_final", "solves_per_step", "ms_per_step", "alone_ms_per_step", "status")
-
-
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    with open(path, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(_COLS)
-        for r in rows:
-            w.writerow(["" if r[c] is None else r[c] for c in _COLS])
-
-
-def _fmt(v, spec):
-    return "-" if v is None else format(v, spec)
 
 
 def _write_markdown(path: Path, rows: list[dict], scene: Scene, R0: float) -> None:

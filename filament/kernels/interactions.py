@@ -57,13 +57,13 @@ from numba import njit
 from ..laws import slenderness, thread_drag
 from .bdf import bdf_coefficients
 from .disturbance import add_sphere_disturbance, sphere_slip_and_strain
-from .layout import (E_HNEW, E_KIND, E_SPH, END_BEAD, END_FREE, END_SKEIN, OT_C, OT_R, OT_SLIP,
+from .layout import (E_HNEW, E_KIND, END_BEAD, END_FREE, END_SKEIN, OT_C, OT_R, OT_SLIP,
                      OT_SLOTS, OT_STRAIN, P_DT, P_E, P_MU, P_NL_REG, P_NONLOCAL, P_R,
-                     P_SKEIN_FLOW, PROBE_STEP, PROBES, S_DTPREV, S_STEPS, SPH_BEFORE, SPH_LATEST, SPH_NOW,
-                     SPH_SLOTS)
-from .nonlocal_flow import thread_force, thread_length
+                     P_SKEIN_FLOW, PROBE_STEP, PROBES, S_DTPREV, S_STEPS, SPH_BEFORE, SPH_LATEST,
+                     SPH_NOW)
+from .nonlocal_flow import extrapolated_force, thread_force
 from .skein import backward_euler_step
-from .sphere_flow import sphere_radius_new
+from .sphere_flow import sphere_radius_new, sphere_scratch
 
 #: the other threads' flow at a thread's points has settled when a solve changes it by
 #: less than this fraction of its largest value ...
@@ -127,7 +127,6 @@ def thread_sources(model, st, wk, from_solution):
         if par[P_SKEIN_FLOW] > 0.0:
             record_spheres(model, st, wk, SPH_NOW)
     else:
-        L = thread_length(par, st.lrem)
         one_level = first or steps < 2.0
         for i in range(N):
             for a in range(3):
@@ -138,15 +137,7 @@ def thread_sources(model, st, wk, from_solution):
                 else:
                     wk.ot_x[i, a] = ea * st.X[i, a] - eb * st.Xp[i, a]
         if par[P_NONLOCAL] > 0.0:
-            thread_force(st.X, st.tau, thread_drag(mu, slenderness(r, L)), E, L / (N - 1),
-                         wk.stencil, wk.ot_f)
-            if not one_level:
-                Lp = thread_length(par, st.lremp)
-                thread_force(st.Xp, st.taup, thread_drag(mu, slenderness(r, Lp)), E,
-                             Lp / (N - 1), wk.stencil, wk.ot_fp)
-                for i in range(N):
-                    for a in range(3):
-                        wk.ot_f[i, a] = ea * wk.ot_f[i, a] - eb * wk.ot_fp[i, a]
+            extrapolated_force(par, st, wk.stencil, one_level, ea, eb, wk.ot_f, wk.ot_fp)
         if par[P_SKEIN_FLOW] > 0.0:
             sph = wk.ot_sph
             for e in range(2):
@@ -195,11 +186,7 @@ def record_spheres(model, st, wk, level):
     where there is no sphere."""
     par = model.par
     es = wk.ends
-    sph = es[E_SPH:E_SPH + SPH_SLOTS]
-    c = sph[0:6].reshape((2, 3))
-    cu = sph[6:12].reshape((2, 3))
-    cJ = sph[12:30].reshape((2, 3, 3))
-    v = sph[30:36].reshape((2, 3))
+    c, cu, cJ, v, _ = sphere_scratch(es)
     out = wk.ot_sph[level]
     slip = np.empty(3)
     strain = np.empty((3, 3))

@@ -78,6 +78,27 @@ def thread_length(par, lrem):
 
 
 @njit(cache=True, error_model="numpy")
+def extrapolated_force(par, st, stencil, one_level, ea, eb, out, scratch):
+    """``out = f*``: the force density of the committed state at t^(n+1),
+    ``ea f^n - eb f^(n-1)`` from ``(X^n, tau^n)`` and ``(X^(n-1), tau^(n-1))``, or ``f^n``
+    with ``one_level``; ``scratch`` holds ``f^(n-1)``."""
+    N = st.X.shape[0]
+    mu = par[P_MU]
+    r = par[P_R]
+    E = par[P_E]
+    L = thread_length(par, st.lrem)
+    thread_force(st.X, st.tau, thread_drag(mu, slenderness(r, L)), E, L / (N - 1), stencil, out)
+    if one_level:
+        return
+    Lp = thread_length(par, st.lremp)
+    thread_force(st.Xp, st.taup, thread_drag(mu, slenderness(r, Lp)), E, Lp / (N - 1), stencil,
+                 scratch)
+    for i in range(N):
+        for a in range(3):
+            out[i, a] = ea * out[i, a] - eb * scratch[i, a]
+
+
+@njit(cache=True, error_model="numpy")
 def add_nonlocal_flow(model, st, wk, first, ea, eb, h_op, predictor):
     """``wk.u3 += -K_reg[f*] / (8 pi mu)`` on the extrapolated shape ``wk.Xs`` (spacing
     ``h_op``), at the nodes with a motion row (``wk.ends[E_KIND]`` says which ends).
@@ -108,21 +129,11 @@ def add_nonlocal_flow(model, st, wk, first, ea, eb, h_op, predictor):
                      wk.stencil, wk.nl_f)
         first = True
     else:
-        L = thread_length(par, st.lrem)
-        thread_force(st.X, st.tau, thread_drag(mu, slenderness(r, L)), E, L / (N - 1),
-                     wk.stencil, wk.nl_f)
-        if st.sc[S_STEPS] == 1.0:
-            # the second step: the history's tension is the first solve's (local drag
-            # only), off by O(K/Lambda), and extrapolating it would set the tension
-            # ringing (it settles in a number of steps, not a time: an O(dt) error)
-            first = True
-    if not first:
-        Lp = thread_length(par, st.lremp)
-        thread_force(st.Xp, st.taup, thread_drag(mu, slenderness(r, Lp)), E, Lp / (N - 1),
-                     wk.stencil, wk.nl_fp)
-        for i in range(N):
-            for a in range(3):
-                wk.nl_f[i, a] = ea * wk.nl_f[i, a] - eb * wk.nl_fp[i, a]
+        # the second step: the history's tension is the first solve's (local drag only),
+        # off by O(K/Lambda), and extrapolating it would set the tension ringing (it
+        # settles in a number of steps, not a time: an O(dt) error)
+        extrapolated_force(par, st, wk.stencil, first or st.sc[S_STEPS] == 1.0, ea, eb,
+                           wk.nl_f, wk.nl_fp)
     for i in range(N):
         for a in range(3):
             wk.nl_x[i, a] = wk.Xs[i, a] if a < d else 0.0

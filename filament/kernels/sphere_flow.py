@@ -118,6 +118,16 @@ def sphere_radius_new(par, es, code, e):
 
 
 @njit(cache=True, error_model="numpy")
+def sphere_scratch(es):
+    """Views of the spheres' scratch in the end slots ``es``, per end: the centres (2, 3),
+    the ambient flow (2, 3) and its gradient (2, 3, 3) there, the spheres' velocities
+    (2, 3) and their offsets' velocities (2, 3)."""
+    sph = es[E_SPH:E_SPH + SPH_SLOTS]
+    return (sph[0:6].reshape((2, 3)), sph[6:12].reshape((2, 3)), sph[12:30].reshape((2, 3, 3)),
+            sph[30:36].reshape((2, 3)), sph[36:42].reshape((2, 3)))
+
+
+@njit(cache=True, error_model="numpy")
 def add_probed_flow(wk, e, centre_flow, gradient):
     """The other threads' flow at sphere e's centre and its gradient (central differences
     over its probes, kernels/interactions.py), added to the imposed ``centre_flow`` (3,) and ``gradient`` (3, 3):
@@ -147,12 +157,7 @@ def add_sphere_flows(model, st, wk, t, first, ea, eb, eta, h):
     code = st.code
     X = wk.Xs
     N, d = X.shape
-    sph = es[E_SPH:E_SPH + SPH_SLOTS]
-    c = sph[0:6].reshape((2, 3))
-    cu = sph[6:12].reshape((2, 3))
-    cJ = sph[12:30].reshape((2, 3, 3))
-    v = sph[30:36].reshape((2, 3))
-    o = sph[36:42].reshape((2, 3))
+    c, cu, cJ, v, o = sphere_scratch(es)
     R = np.zeros(2)
     for e in range(2):
         R[e] = sphere_radius_new(par, es, code[e], e)

@@ -717,6 +717,30 @@ def commit(model, st, wk, first, eta, h_new, status, c0, ha, hb, w):
 
 
 @njit(cache=True, error_model="numpy")
+def nears_depletion(par, st, scale):
+    """A skein within SUB_TRIGGER steps of its depletion, from the last two stored
+    lengths (in the depletion's own variable ``q = l^(1/p)``); ``scale``: how many of the
+    last step make a step of the rule (SUBSTEPS while sub-stepping)."""
+    for e in range(2):
+        pw = depletion_power(st.code[e], par[P_M + e])
+        if pw > 0.0 and st.lrem[e] > 0.0:
+            qn = st.lrem[e] ** (1.0 / pw)
+            qp = st.lremp[e] ** (1.0 / pw)
+            if qp > qn and qn <= SUB_TRIGGER * scale * (qp - qn):
+                return True
+    return False
+
+
+@njit(cache=True, error_model="numpy")
+def skein_left_to_deplete(par, st):
+    """Some skein still holds thread and will run out (its depletion has a power)."""
+    for e in range(2):
+        if depletion_power(st.code[e], par[P_M + e]) > 0.0 and st.lrem[e] > 0.0:
+            return True
+    return False
+
+
+@njit(cache=True, error_model="numpy")
 def whole_step(model, st, wk):
     """One step of the run's grid, t -> t + dt; returns a status code (ST_*).
 
@@ -729,15 +753,7 @@ def whole_step(model, st, wk):
     par = model.par
     sc = st.sc
     dt = par[P_DT]
-    sub = sc[S_SUB] > 0.0
-    if not sub and sc[S_STEPS] >= 2.0:
-        for e in range(2):
-            pw = depletion_power(st.code[e], par[P_M + e])
-            if pw > 0.0 and st.lrem[e] > 0.0:
-                qn = st.lrem[e] ** (1.0 / pw)
-                qp = st.lremp[e] ** (1.0 / pw)
-                if qp > qn and qn <= SUB_TRIGGER * (qp - qn):
-                    sub = True
+    sub = sc[S_SUB] > 0.0 or (sc[S_STEPS] >= 2.0 and nears_depletion(par, st, 1.0))
     if not sub:
         # solve_step and commit_step called here rather than through step: one call
         # level less, whose arguments (every array of the model, state and workspace)
@@ -764,11 +780,7 @@ def whole_step(model, st, wk):
     par[P_DT] = dt
     sc[S_T] = t0 + dt
     sc[S_STEPS] = n0 + 1.0
-    left = False
-    for e in range(2):
-        if depletion_power(st.code[e], par[P_M + e]) > 0.0 and st.lrem[e] > 0.0:
-            left = True
-    if not left:
+    if not skein_left_to_deplete(par, st):
         sc[S_SUB] = 0.0
         sc[S_FIRST] = 1.0  # leaving: whole steps again
     return ST_DEPLETED if depleted else ST_OK

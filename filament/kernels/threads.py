@@ -37,12 +37,12 @@ from .interactions import (COUPLING_REFUSE, COUPLING_SETTLE_PASSES, COUPLING_STA
                            MAX_COUPLING_PASSES, exchange_flows, record_spheres,
                            shift_sphere_records)
 from .layout import (BAD_INTERACTION, D_BADQTY, D_BADVAL, E_HNEW, END_SKEIN, END_SKEIN_PINNED,
-                     P_DT, P_DTMAX, P_DTMIN, P_M, P_NONLOCAL,
+                     P_DT, P_DTMAX, P_DTMIN, P_NONLOCAL,
                      P_SKEIN_FLOW, S_DTNEXT, S_FIRST, S_LIMIT, S_REJECTED, S_STEPS, S_SUB, S_T,
                      SPH_LATEST, ST_BLOWUP, ST_DEPLETED, ST_OK)
 from .nonlocal_flow import step_ratio_limit
-from .skein import depletion_power
-from .step import SUB_TRIGGER, SUBSTEPS, commit_step, solve_step, whole_step
+from .step import (SUBSTEPS, commit_step, nears_depletion, skein_left_to_deplete, solve_step,
+                   whole_step)
 
 # slots of the shared clock (C_SUB: 1 while the interacting threads sub-step together;
 # C_TRIES, C_SOLVES: the steps tried with the threads' flows exchanged so far, sub-steps
@@ -310,7 +310,7 @@ def commit_all(models, states, works, running, status, interacting):
 @njit(cache=True, error_model="numpy")
 def _shared_substeps(models, states, running, clock):
     """Whether the next grid step is sub-stepped for every thread: some thread is within
-    SUB_TRIGGER steps of a depletion (the rule of :func:`filament.kernels.step.whole_step`,
+    SUB_TRIGGER steps of a depletion (:func:`filament.kernels.step.nears_depletion`,
     on steps of dt/SUBSTEPS once sub-stepping) or still sub-steps towards one.  Entering,
     every thread's next step is BDF1 (the history's spacing changes)."""
     scale = SUBSTEPS if clock[C_SUB] > 0.0 else 1.0
@@ -321,14 +321,8 @@ def _shared_substeps(models, states, running, clock):
         st = states[k]
         par = models[k].par
         sc = st.sc
-        if sc[S_SUB] == 0.0 and sc[S_STEPS] >= 2.0:
-            for e in range(2):
-                pw = depletion_power(st.code[e], par[P_M + e])
-                if pw > 0.0 and st.lrem[e] > 0.0:
-                    qn = st.lrem[e] ** (1.0 / pw)
-                    qp = st.lremp[e] ** (1.0 / pw)
-                    if qp > qn and qn <= SUB_TRIGGER * scale * (qp - qn):
-                        sc[S_SUB] = 1.0
+        if sc[S_SUB] == 0.0 and sc[S_STEPS] >= 2.0 and nears_depletion(par, st, scale):
+            sc[S_SUB] = 1.0
         if sc[S_SUB] > 0.0:
             wanted = True
     if wanted and clock[C_SUB] == 0.0:
@@ -348,11 +342,7 @@ def _leave_substeps(models, states, running, clock):
         st = states[k]
         if st.sc[S_SUB] == 0.0:
             continue
-        left = False
-        for e in range(2):
-            if depletion_power(st.code[e], models[k].par[P_M + e]) > 0.0 and st.lrem[e] > 0.0:
-                left = True
-        if left and running[k] != 0:
+        if skein_left_to_deplete(models[k].par, st) and running[k] != 0:
             still = True
         else:
             st.sc[S_SUB] = 0.0
