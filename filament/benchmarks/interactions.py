@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import platform
-import time
 
 import numpy as np
 
@@ -29,6 +28,7 @@ from ..kernels import interactions as KI
 from ..kernels import threads as KT
 from ..multi import ThreadSet
 from ..scene import parse_scene
+from .speed import best_cpu_seconds
 
 CASES = ((2, 64), (2, 256), (4, 128), (4, 256), (8, 128))
 
@@ -71,22 +71,12 @@ def pair_scene(threads: int, nodes: int, effects: bool = True):
     return parse_scene(tomllib.loads(text))
 
 
-def _best(fn, repeats: int, rounds: int) -> float:
-    best = float("inf")
-    for _ in range(rounds):
-        c0 = time.process_time()
-        for _ in range(repeats):
-            fn()
-        best = min(best, (time.process_time() - c0) / repeats)
-    return best
-
-
 def measure(threads: int, nodes: int, rounds: int, warm: float = 0.1) -> dict:
     ts = ThreadSet(pair_scene(threads, nodes))
     if ts.advance_to(warm) != "running":
         raise RuntimeError(f"benchmark scene stopped: {ts.message}")
     args = (ts.models, ts.states, ts.works, ts.running)
-    exchange = _best(lambda: KI.exchange_flows(*args, True), 10, rounds)
+    exchange = best_cpu_seconds(lambda: KI.exchange_flows(*args, True), 10, rounds)
     saved = ts.state_dict()
     steps = 20
 
@@ -95,7 +85,7 @@ def measure(threads: int, nodes: int, rounds: int, warm: float = 0.1) -> dict:
         tries, solves = ts.clock[KT.C_TRIES], ts.clock[KT.C_SOLVES]
         ts.advance(steps)
         chunk.solves = (ts.clock[KT.C_SOLVES] - solves) / max(1.0, ts.clock[KT.C_TRIES] - tries)
-    step = _best(chunk, 1, rounds) / steps
+    step = best_cpu_seconds(chunk, 1, rounds) / steps
     # the same threads, each with its own effects but alone: what the interaction adds
     singles = [Filament(ts.scene.thread_scene(k)) for k in range(threads)]
     single_states = []
@@ -109,7 +99,7 @@ def measure(threads: int, nodes: int, rounds: int, warm: float = 0.1) -> dict:
         for fil, st in zip(singles, single_states):
             fil.load_state_dict(st)
             fil.advance(steps)
-    alone = _best(chunk_alone, 1, rounds) / steps
+    alone = best_cpu_seconds(chunk_alone, 1, rounds) / steps
     return dict(threads=threads, nodes=nodes, exchange_s=exchange, step_s=step,
                 solves=chunk.solves, alone_s=alone)
 

@@ -17,8 +17,6 @@ from __future__ import annotations
 import argparse
 import time
 
-import numpy as np
-
 from ..engine import Filament
 from ..kernels import layout as KL
 from ..kernels import step as S
@@ -26,7 +24,7 @@ from ..kernels.constraint import constraint_rows
 from ..kernels.ends import end_row
 from ..kernels.motion import node_rows
 from ..laws import slenderness, thread_drag
-from .speed import bench_scene, machine
+from .speed import bench_scene, best_cpu_seconds, machine
 
 #: the phases of one step, in the order the step calls them; the sub-phases of the
 #: assembly are timed on their own too (each row is a function the step runs)
@@ -105,13 +103,7 @@ def _phase_calls(f: Filament):
 
 def _best(fn, repeats: int) -> float:
     fn()
-    best = np.inf
-    for _ in range(5):
-        t0 = time.process_time()
-        for _ in range(repeats):
-            fn()
-        best = min(best, (time.process_time() - t0) / repeats)
-    return best
+    return best_cpu_seconds(fn, repeats, 5)
 
 
 def profile(nodes: int, *, bending: bool, dims: int) -> dict:

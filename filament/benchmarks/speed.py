@@ -21,6 +21,18 @@ from ..scene import parse_scene
 SIZES = (64, 128, 256, 512, 1024, 2048, 4096, 8192, 16384)
 
 
+def best_cpu_seconds(fn, repeats: int, rounds: int) -> float:
+    """Process CPU time of one call of ``fn``: the best of ``rounds`` batches of
+    ``repeats`` calls (other load on a shared machine inflates the best batch least)."""
+    best = math.inf
+    for _ in range(rounds):
+        c0 = time.process_time()
+        for _ in range(repeats):
+            fn()
+        best = min(best, (time.process_time() - c0) / repeats)
+    return best
+
+
 def bench_scene(nodes: int, *, bending: bool, skein: bool, dims: int, dt: float = 1e-5):
     """A thread in planar extension (tilted and bent), a free skein at its head."""
     head = (dict(kind="skein", radius=50e-6,
