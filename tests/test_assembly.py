@@ -40,3 +40,59 @@ def test_every_block_carries_its_segments_constraint(dims, bending):
         assert np.array_equal(wk.rhs[i, d, :], np.array([h_c, h_t, h_h]) * ih), i
     # and every motion and end row was written too
     assert np.isfinite(wk.blk).all() and np.isfinite(wk.rhs).all()
+
+
+def test_written_out_motion_rows_are_their_generators_output():
+    """filament/kernels/motion_rows.py is generated; an edit by hand would be lost."""
+    from pathlib import Path
+
+    from filament.kernels import motion_rows, motion_rows_gen
+    assert Path(motion_rows.__file__).read_text() == motion_rows_gen.source()
+
+
+@pytest.mark.parametrize("dims", [2, 3])
+@pytest.mark.parametrize("Ebar", [0.0, 3e-9])
+def test_written_out_motion_rows_match_the_general_rows(dims, Ebar):
+    """The interior rows (written out) against the general row function of the ends, on
+    random inputs: the same arithmetic but where the compiler fuses a multiply and an add
+    differently, so agreement to a few units in the last place of each block's largest
+    entry (2e-15 relative)."""
+    from numba import njit
+
+    from filament.kernels.constraint import constraint_row
+    from filament.kernels.motion import _motion_row, bending_stencil, node_rows
+
+    @njit
+    def general(seg, tang, stiff, wstar, sigma, hist, u3, blk, rhs, c0, Ebar, iso, anis, h,
+                c4, h_c, h_t, h_h):
+        N, d = tang.shape
+        ih = 1.0 / h
+        q = Ebar * ih ** 4
+        for i in range(1, N - 1):
+            bending_stencil(i, N, c4)
+            if d == 2:
+                _motion_row(i, 2, seg, tang, stiff, wstar, sigma, hist, u3, blk, rhs, c0, q,
+                            iso, anis, ih, ih * ih, 0.5 * ih, c4)
+                constraint_row(i, 2, seg, blk, rhs, ih, h_c, h_t, h_h)
+            else:
+                _motion_row(i, 3, seg, tang, stiff, wstar, sigma, hist, u3, blk, rhs, c0, q,
+                            iso, anis, ih, ih * ih, 0.5 * ih, c4)
+                constraint_row(i, 3, seg, blk, rhs, ih, h_c, h_t, h_h)
+
+    rng = np.random.default_rng(7)
+    N, d = 24, dims
+    unit = lambda v: v / np.linalg.norm(v, axis=1)[:, None]   # noqa: E731
+    args = (unit(rng.normal(size=(N, d))), unit(rng.normal(size=(N, d))), rng.random(N),
+            rng.normal(size=N), rng.random(N), rng.normal(size=(N, d)), rng.normal(size=(N, 3)))
+    h = 1e-3 / (N - 1)
+    out = []
+    for fn in (general, node_rows):
+        blk = np.full((N, 5, d + 1, d + 1), np.nan)
+        rhs = np.full((N, d + 1, 3), np.nan)
+        fn(*args, blk, rhs, 1.5e5, Ebar, 1.2, 0.8, h, np.zeros(5), 1.01 * h, 0.3, 0.2)
+        out.append((blk[1:N - 1], rhs[1:N - 1]))
+    (B0, R0), (B1, R1) = out
+    assert np.isfinite(B1).all() and np.isfinite(R1).all()
+    scale = np.abs(B0).max(axis=(2, 3), keepdims=True)
+    assert (np.abs(B1 - B0) <= 2e-15 * scale).all()
+    assert (np.abs(R1 - R0) <= 2e-15 * np.abs(R0).max(axis=(1, 2), keepdims=True)).all()

@@ -15,12 +15,10 @@ the tensions would not: the position operator's inverse is dense.
 
 The rows 3 .. n-3 of a pentadiagonal band are all alike (two blocks on either side, and
 the first row's tension column out of reach); :mod:`.banded_rows` has their arithmetic
-written out for d = 2 and 3, with the two finished rows each row needs held in local
-variables rather than read back from ``blk`` (the general path below updates the blocks
-through views of one array, so every store may alias every later load).  The two paths
-do the same operations in the same order; neither contracts multiply-adds (the helpers
-are inlined into :func:`block_banded_solve`, which is compiled without ``fastmath``),
-so their results are identical to the bit.
+written out for d = 2 and 3, one row of the block row at a time, so that few values are
+live at once (the general path below updates the blocks through views of one array, so
+every store may alias every later load).  The two paths do the same operations in the
+same order, and both are compiled to fuse multiply-adds.
 
 :func:`tridiagonal_solve` (three right-hand sides) is kept for the scalar tension
 problems of the benchmarks and tests.
@@ -233,7 +231,7 @@ def _solve_sized(blk, rhs, n, ncol, lower, upper, b):
     return smallest
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def block_banded_solve(blk, rhs, n, ncol, lower, upper, aug):
     """Solve the block-banded system in place; the solution replaces ``rhs``.
 

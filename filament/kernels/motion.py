@@ -34,6 +34,7 @@ explicitly by the unknown ones (each a right-hand-side column).
 from numba import njit
 
 from .constraint import constraint_row
+from .motion_rows import interior_rows_d2, interior_rows_d3
 
 
 
@@ -135,15 +136,19 @@ def node_rows(seg, tang, stiff, wstar, sigma, hist, u3, blk, rhs, c0, Ebar, iso,
     ih2 = ih * ih
     i2h = 0.5 * ih
     q = Ebar * ih2 * ih2
+    # nodes two or more from either end have the interior stencil (without bending,
+    # every node): their rows are written out (:mod:`.motion_rows`)
+    first, last = (2, N - 3) if Ebar > 0.0 else (1, N - 2)
+    if d == 2:
+        interior_rows_d2(seg, tang, stiff, wstar, sigma, hist, u3, blk, rhs, c0, q, iso, anis,
+                         ih, ih2, i2h, h_c, h_t, h_h, first, last)
+    else:
+        interior_rows_d3(seg, tang, stiff, wstar, sigma, hist, u3, blk, rhs, c0, q, iso, anis,
+                         ih, ih2, i2h, h_c, h_t, h_h, first, last)
     for i in range(1, N - 1):
-        if Ebar > 0.0 and (i <= 1 or i >= N - 2):
-            bending_stencil(i, N, c4)
-        else:
-            c4[0] = 1.0
-            c4[1] = -4.0
-            c4[2] = 6.0
-            c4[3] = -4.0
-            c4[4] = 1.0
+        if first <= i <= last:
+            continue
+        bending_stencil(i, N, c4)
         if d == 2:
             _motion_row(i, 2, seg, tang, stiff, wstar, sigma, hist, u3, blk, rhs, c0, q, iso,
                         anis, ih, ih2, i2h, c4)
