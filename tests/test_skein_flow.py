@@ -242,6 +242,9 @@ def test_several_threads_build_the_effect_and_feel_each_other(tmp_path, effect):
     for fx in (effect, "threads:interact"):
         assert fx in results[True]["effects"] and fx not in results[False]["effects"]
     with_, without = results[True]["threads"], results[False]["threads"]
-    assert without["a"]["L_final"] == without["b"]["L_final"]      # no interaction
-    assert with_["a"]["L_final"] != with_["b"]["L_final"]
-    assert with_["a"]["L_final"] != without["a"]["L_final"]
+    # without the effect the two threads differ only by rounding (b's coordinates are
+    # offset); with it, by far more
+    rel = lambda x, y: abs(x / y - 1.0)   # noqa: E731
+    assert rel(without["a"]["L_final"], without["b"]["L_final"]) < 1e-12   # no interaction
+    assert rel(with_["a"]["L_final"], with_["b"]["L_final"]) > 1e-9
+    assert rel(with_["a"]["L_final"], without["a"]["L_final"]) > 1e-9

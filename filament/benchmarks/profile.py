@@ -7,7 +7,8 @@ the state is a real one), and prints ns per node for each next to the whole step
 (process CPU time, best of five batches, as ``bench speed``: other load on a shared
 machine inflates it less than wall time).
 The assembly's rows are also timed one by one (indented rows; they are part of
-``assemble``).  Each phase called from Python also pays a few us of call overhead
+``assemble``).  The rows of nodes 3 .. N-3 are assembled by ``solve_coupled`` as it
+eliminates them, so their cost is in that phase; ``assemble`` writes the others.  Each phase called from Python also pays a few us of call overhead
 (unpacking the state's and workspace's tuples), which the compiled step does not, so
 at small N the phases add up to more than the whole step; the step's own bookkeeping
 (the BDF coefficients, the end slots, the loop's decisions) is not timed apart.
@@ -47,13 +48,13 @@ def _phase_calls(f: Filament):
     iso, anis = 1.0 + 2.0 * delta, 1.0 - 2.0 * delta
     Ebar = par[KL.P_E] / eta
     c0 = 1.5 / dt
-    S.assemble(m, st, wk, c0, eta, iso, anis, h, h, 0.0, 0.0)
+    S.assemble(m, st, wk, c0, eta, iso, anis, h, h, 0.0, 0.0, False)
     blk_ready, rhs_ready = wk.blk.copy(), wk.rhs.copy()
 
     def solve():
         wk.blk[...] = blk_ready
         wk.rhs[...] = rhs_ready
-        S.solve_coupled(wk, st.code, N, par[KL.P_E])
+        S.solve_coupled(m, wk, st.code, N, c0, eta, iso, anis, h, h, 0.0, 0.0)
 
     def copy_only():
         wk.blk[...] = blk_ready
@@ -81,10 +82,10 @@ def _phase_calls(f: Filament):
         "flow_at_shape": lambda: S.flow_at_shape(m, wk, float(st.sc[KL.S_T])),
         "frozen_coefficients": lambda: S.frozen_coefficients(m, st, wk, False, 2.0, 1.0, iso,
                                                              False),
-        "assemble": lambda: S.assemble(m, st, wk, c0, eta, iso, anis, h, h, 0.0, 0.0),
+        "assemble": lambda: S.assemble(m, st, wk, c0, eta, iso, anis, h, h, 0.0, 0.0, False),
         "node_rows": lambda: node_rows(wk.seg, wk.tang, wk.stiff, wk.wstar, m.sigma, wk.hist,
                                        wk.u3, wk.blk, wk.rhs, c0, Ebar, iso, anis, h, wk.stencil,
-                                       h, 0.0, 0.0),
+                                       h, 0.0, 0.0, 3, N - 3),
         "end_row": lambda: [end_row(e, int(es[KL.E_KIND + e]), wk.seg, wk.tang, wk.hist, wk.u3,
                                     st.pin, wk.blk, wk.rhs, c0, Ebar, iso, anis, h, eta,
                                     es[KL.E_ZETA + e], es[KL.E_TCORR + e], es[KL.E_KFREE + e])

@@ -27,7 +27,12 @@ import math
 
 from numba import njit
 
+#: a Schur complement this small against those of the rows before it is rounding of an
+#: exact zero: the system is singular (some 5000 units in the last place)
+SINGULAR = 1e-12
+
 from .banded_rows import backward_rows_d2, backward_rows_d3, forward_rows_d2, forward_rows_d3
+from .motion_rows import fused_rows_d2, fused_rows_d3
 
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
@@ -38,7 +43,7 @@ def _normalize_row(blk, rhs, i, n, b, ncol, upper):
     comes from A^-1 and the Schur complement ``sigma = s - c A^-1 g``, which is
     nonzero for every block of the step's pairing (the zero on a constraint row's
     diagonal needs no pivoting this way).  Returns a relative measure of the smaller
-    of det A and sigma (0: singular).
+    of det A and sigma (0: singular), and ``|sigma|``.
     """
     d = b - 1
     C = blk[i, 2]
@@ -52,7 +57,7 @@ def _normalize_row(blk, rhs, i, n, b, ncol, upper):
         big = max(abs(a00), abs(a01), abs(a10), abs(a11))
         rel = abs(det) / (big * big) if big > 0.0 else 0.0
         if rel == 0.0 or not (rel == rel):
-            return 0.0
+            return 0.0, 0.0
         idet = 1.0 / det
         i00 = a11 * idet
         i01 = -a01 * idet
@@ -77,7 +82,7 @@ def _normalize_row(blk, rhs, i, n, b, ncol, upper):
                   abs(a20), abs(a21))
         rel = abs(det) / (big * big * big) if big > 0.0 else 0.0
         if rel == 0.0 or not (rel == rel):
-            return 0.0
+            return 0.0, 0.0
         idet = 1.0 / det
         i00 = c00 * idet
         i01 = c01 * idet
@@ -105,7 +110,7 @@ def _normalize_row(blk, rhs, i, n, b, ncol, upper):
     scale = abs(s) + abs(k0 * w0) + abs(k1 * w1) + abs(k2 * w2)
     srel = abs(sigma) / scale if scale > 0.0 else 0.0
     if srel == 0.0 or not (srel == srel):
-        return 0.0
+        return 0.0, 0.0
     isg = 1.0 / sigma
     # Y = C^-1 X column by column: y_b = (x_b - v.x_t) / sigma, y_t = A^-1 x_t - w y_b
     for u in range(upper):
@@ -134,7 +139,7 @@ def _normalize_row(blk, rhs, i, n, b, ncol, upper):
         if d == 3:
             R[2, c] = i20 * x0 + i21 * x1 + i22 * x2 - w2 * yb
         R[d, c] = yb
-    return min(rel, srel)
+    return min(rel, srel), abs(sigma)
 
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
@@ -168,7 +173,7 @@ def _eliminate(blk, rhs, i, src, t_from, b, m, ncol, upper):
 @njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
 def _forward_row(blk, rhs, i, n, ncol, lower, upper, b):
     """Eliminate row i's blocks left of the diagonal, then normalize it; returns the
-    row's relative pivot (0: singular)."""
+    row's relative pivot (0: singular) and the size of its Schur complement."""
     if lower == 2 and i >= 2:
         _eliminate(blk, rhs, i, i - 2, 0, b, b - 1, ncol, upper)
     if i >= 1:
@@ -193,8 +198,11 @@ def _backward_row(blk, rhs, i, n, ncol, upper, b):
 
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
-def _solve_sized(blk, rhs, n, ncol, lower, upper, b):
+def _solve_sized(blk, rhs, n, ncol, lower, upper, b, rows):
+    """``rows``: None, or the arguments of :func:`.motion_rows.fused_rows_d2` / ``_d3``
+    past the sweep's own, which then assemble the interior rows as they eliminate them."""
     smallest = math.inf
+    sig_ref = 0.0
     # rows 3 .. n-3 of a pentadiagonal band are alike (two blocks on either side, the
     # first row's tension column out of reach): their arithmetic is written out
     # (one call of the general row each way, so that it is compiled once)
@@ -204,7 +212,12 @@ def _solve_sized(blk, rhs, n, ncol, lower, upper, b):
     i = 0
     while i < n:
         if i == first:
-            if b == 3:
+            if rows is not None:
+                if b == 3:
+                    smallest = fused_rows_d2(blk, rhs, first, last, ncol, lower, smallest, *rows)
+                else:
+                    smallest = fused_rows_d3(blk, rhs, first, last, ncol, lower, smallest, *rows)
+            elif b == 3:
                 smallest = forward_rows_d2(blk, rhs, first, last, ncol, lower, smallest)
             else:
                 smallest = forward_rows_d3(blk, rhs, first, last, ncol, lower, smallest)
@@ -212,9 +225,17 @@ def _solve_sized(blk, rhs, n, ncol, lower, upper, b):
                 return 0.0
             i = last + 1
             continue
-        p = _forward_row(blk, rhs, i, n, ncol, lower, upper, b)
+        p, sig = _forward_row(blk, rhs, i, n, ncol, lower, upper, b)
         if p == 0.0:
             return 0.0
+        # a Schur complement that is rounding against those of the rows before it: the
+        # system is singular (a straight thread whose ends fix its length leaves an exact
+        # zero there, which fused multiply-adds turn into a residue of rounding)
+        # (row 0's is the dummy tension's, 1)
+        if sig < SINGULAR * sig_ref:
+            return 0.0
+        if i > 0:
+            sig_ref = max(sig_ref, sig)
         smallest = min(smallest, p)
         i += 1
     i = n - 2
@@ -243,18 +264,33 @@ def block_banded_solve(blk, rhs, n, ncol, lower, upper, aug):
     ``rhs`` is garbage).  The sizes are passed as literals to an inlined body, so
     the compiler unrolls the block loops.
     """
+    return _solve_dispatch(blk, rhs, n, ncol, lower, upper, None)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+def _solve_dispatch(blk, rhs, n, ncol, lower, upper, rows):
     b = blk.shape[2]
     if b == 3:
         if ncol == 1:
-            return _solve_sized(blk, rhs, n, 1, lower, upper, 3)
+            return _solve_sized(blk, rhs, n, 1, lower, upper, 3, rows)
         if ncol == 2:
-            return _solve_sized(blk, rhs, n, 2, lower, upper, 3)
-        return _solve_sized(blk, rhs, n, 3, lower, upper, 3)
+            return _solve_sized(blk, rhs, n, 2, lower, upper, 3, rows)
+        return _solve_sized(blk, rhs, n, 3, lower, upper, 3, rows)
     if ncol == 1:
-        return _solve_sized(blk, rhs, n, 1, lower, upper, 4)
+        return _solve_sized(blk, rhs, n, 1, lower, upper, 4, rows)
     if ncol == 2:
-        return _solve_sized(blk, rhs, n, 2, lower, upper, 4)
-    return _solve_sized(blk, rhs, n, 3, lower, upper, 4)
+        return _solve_sized(blk, rhs, n, 2, lower, upper, 4, rows)
+    return _solve_sized(blk, rhs, n, 3, lower, upper, 4, rows)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def coupled_solve_assembling(blk, rhs, n, ncol, lower, rows):
+    """:func:`block_banded_solve` of the step's system (pentadiagonal above the diagonal)
+    whose interior rows 3 .. n-3 were not assembled: :func:`.motion_rows.fused_rows_d2` /
+    ``_d3`` build each just before eliminating it, from ``rows`` (the nodes' geometry and
+    coefficients; see :func:`filament.kernels.step.solve_coupled`).  Only the rows outside
+    that range need be in ``blk`` / ``rhs``."""
+    return _solve_dispatch(blk, rhs, n, ncol, lower, 2, rows)
 
 
 @njit(cache=True, error_model="numpy")

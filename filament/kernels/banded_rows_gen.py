@@ -33,27 +33,40 @@ from numba import njit
 '''
 
 
-def _emit_forward(d: int) -> list[str]:
+def stored_entry(t: int, r: int, c: int) -> str:
+    """Entry (r, c) of block t of row i as the assembly stored it."""
+    return f"blk[i, {t}, {r}, {c}]"
+
+
+def stored_rhs(r: int, q: int) -> str:
+    return f"rhs[i, {r}, {q}]"
+
+
+def emit_forward(d: int, header: list[str], prologue: list[str] = (), entry=stored_entry,
+                 rhs_entry=stored_rhs) -> list[str]:
+    """The forward sweep over rows first .. last: ``header`` is the function's decorator,
+    signature and docstring, ``prologue`` the statements that open each row, and
+    ``entry(t, r, c)`` / ``rhs_entry(r, q)`` the expressions of the row's entries before
+    elimination (by default, read from what the assembly stored)."""
     b = d + 1
     rows = range(b)
     L = []
     w = L.append
     w("")
     w("")
-    w('@njit(cache=True, error_model="numpy", fastmath={"contract"})')
-    w(f"def forward_rows_d{d}(blk, rhs, first, last, ncol, lower, smallest):")
-    w(f'    """Rows first .. last of the forward sweep (d = {d}); rows first - 2 and first - 1')
-    w('    must be finished.  Returns the smallest relative pivot so far (0.0: singular)."""')
+    L.extend(header)
     w("    for i in range(first, last + 1):")
     ind = "        "
+    for line in prologue:
+        w(ind + line)
     # row by row of the block row: row r of the eliminated blocks needs row r of the
     # multipliers only, so each is finished before the next is loaded (few values
     # live at a time); the finished rows i - 1 and i - 2 are read where they are used
     for r in rows:
         w(ind + ", ".join(f"M_{r}{c}" for c in range(b)) + " = "
-          + ", ".join(f"blk[i, 1, {r}, {c}]" for c in range(b)))
+          + ", ".join(entry(1, r, c) for c in range(b)))
         w(ind + ", ".join(f"C_{r}{c}" for c in range(b)) + " = "
-          + ", ".join(f"blk[i, 2, {r}, {c}]" for c in range(b)))
+          + ", ".join(entry(2, r, c) for c in range(b)))
         if r < d:
             # elimination of the block two to the left (positions only), with row i - 2
             w(ind + ", ".join(f"L_{r}{k}" for k in range(d)) + " = "
@@ -61,7 +74,7 @@ def _emit_forward(d: int) -> list[str]:
             w(ind + "if lower == 2:")
             i2 = ind + "    "
             w(i2 + ", ".join(f"L_{r}{k}" for k in range(d)) + " = "
-              + ", ".join(f"blk[i, 0, {r}, {k}]" for k in range(d)))
+              + ", ".join(entry(0, r, k) for k in range(d)))
             for k in range(d):
                 a = f"L_{r}{k}"
                 for c in range(b):
@@ -74,7 +87,7 @@ def _emit_forward(d: int) -> list[str]:
             for c in range(b):
                 w(ind + f"C_{r}{c} = C_{r}{c} - {a} * blk[i - 1, 3, {k}, {c}]")
         for c in range(d):
-            w(ind + f"x = blk[i, 3, {r}, {c}]")
+            w(ind + f"x = {entry(3, r, c)}")
             for k in rows:
                 w(ind + f"x = x - M_{r}{k} * blk[i - 1, 4, {k}, {c}]")
             w(ind + f"blk[i, 3, {r}, {c}] = x")
@@ -82,7 +95,7 @@ def _emit_forward(d: int) -> list[str]:
             i3 = ind if q == 0 else ind + "    "
             if q > 0:
                 w(ind + f"if ncol > {q}:")
-            w(i3 + f"x = rhs[i, {r}, {q}]")
+            w(i3 + f"x = {rhs_entry(r, q)}")
             if r < d:
                 w(i3 + "if lower == 2:")
                 for k in range(d):
@@ -140,11 +153,13 @@ def _emit_forward(d: int) -> list[str]:
     w(ind + "isg = 1.0 / sigma")
     w(ind + "smallest = min(smallest, min(rel, srel))")
 
-    def apply(ref: str, indent: str):
+    def apply(ref: str, indent: str, src=None):
         """The column ``ref`` (a format string of the row index) becomes C^-1 times
-        itself: y_b = (x_b - v.x_t) / sigma, y_t = A^-1 x_t - w y_b."""
+        the column ``src`` (default: itself): y_b = (x_b - v.x_t) / sigma,
+        y_t = A^-1 x_t - w y_b."""
         xs = [f"x{r}" for r in range(b)]
-        w(indent + ", ".join(xs) + " = " + ", ".join(ref.format(r) for r in range(b)))
+        src = src or [ref.format(r) for r in range(b)]
+        w(indent + ", ".join(xs) + " = " + ", ".join(src))
         vx = " + ".join(f"v{a} * {xs[a]}" for a in range(d))
         w(indent + f"yb = ({xs[d]} - ({vx})) * isg")
         for a in range(d):
@@ -153,10 +168,12 @@ def _emit_forward(d: int) -> list[str]:
         w(indent + f"{ref.format(d)} = yb")
 
     # the normalized row [I, U1, U2 | rhs], column by column
+    # (the tension column of the block to the right and the block two to the right are
+    # as assembled: no elimination reaches them)
     for c in range(b):
-        apply(f"blk[i, 3, {{}}, {c}]", ind)
+        apply(f"blk[i, 3, {{}}, {c}]", ind, None if c < d else [entry(3, r, c) for r in rows])
     for c in range(d):
-        apply(f"blk[i, 4, {{}}, {c}]", ind)
+        apply(f"blk[i, 4, {{}}, {c}]", ind, [entry(4, r, c) for r in rows])
     apply("rhs[i, {}, 0]", ind)
     for q in (1, 2):
         w(ind + f"if ncol > {q}:")
@@ -192,7 +209,11 @@ def _emit_backward(d: int) -> list[str]:
 def source() -> str:
     lines = HEADER.splitlines()
     for d in (2, 3):
-        lines += _emit_forward(d)
+        lines += emit_forward(d, [
+            '@njit(cache=True, error_model="numpy", fastmath={"contract"})',
+            f"def forward_rows_d{d}(blk, rhs, first, last, ncol, lower, smallest):",
+            f'    """Rows first .. last of the forward sweep (d = {d}); rows first - 2 and first - 1',
+            '    must be finished.  Returns the smallest relative pivot so far (0.0: singular)."""'])
         lines += _emit_backward(d)
     return "\n".join(lines) + "\n"
 

@@ -114,42 +114,50 @@ def segment_extremes(X):
     return smin, smax
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
-def segment_directions(X, seg):
-    """``seg[j]`` = unit vector of segment j (nodes j -> j+1), j = 0 .. N-2."""
-    N, d = X.shape
-    nxt = X[1:]
+@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+def _directions(X, seg, tang, inv, d):
+    """:func:`directions_and_tangents` for a literal ``d``.  Each normalisation is three
+    loops (squared lengths, their inverse square roots, the scaling) so that the middle
+    one, the costly one, runs on packed vectors."""
+    N = X.shape[0]
     for j in range(N - 1):
         acc = 0.0
         for a in range(d):
-            v = nxt[j, a] - X[j, a]
+            v = X[j + 1, a] - X[j, a]
             seg[j, a] = v
             acc += v * v
-        inv = 1.0 / math.sqrt(acc)
+        inv[j] = acc
+    for j in range(N - 1):
+        inv[j] = 1.0 / math.sqrt(inv[j])
+    for j in range(N - 1):
         for a in range(d):
-            seg[j, a] *= inv
-
-
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
-def node_tangents(seg, tang):
-    """Unit tangents at the nodes: the bisector of the two segments (an end: its segment).
-
-    The bisector of two unit vectors is the normalised central difference of an
-    evenly spaced polyline to second order, and stays defined on a sharp kink.
-    """
-    N, d = tang.shape
-    prv = seg
-    cur = seg[1:]
-    tin = tang[1:]
-    for k in range(N - 2):
+            seg[j, a] *= inv[j]
+    # the bisector of two unit vectors is the normalised central difference of an evenly
+    # spaced polyline to second order, and stays defined on a sharp kink
+    for k in range(1, N - 1):
         acc = 0.0
         for a in range(d):
-            v = prv[k, a] + cur[k, a]
-            tin[k, a] = v
+            v = seg[k - 1, a] + seg[k, a]
+            tang[k, a] = v
             acc += v * v
-        inv = 1.0 / math.sqrt(acc) if acc > 0.0 else 0.0
+        inv[k] = acc
+    for k in range(1, N - 1):
+        acc = inv[k]
+        inv[k] = 1.0 / math.sqrt(acc) if acc > 0.0 else 0.0
+    for k in range(1, N - 1):
         for a in range(d):
-            tin[k, a] *= inv
+            tang[k, a] *= inv[k]
     for a in range(d):
         tang[0, a] = seg[0, a]
         tang[N - 1, a] = seg[N - 2, a]
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def directions_and_tangents(X, seg, tang, inv):
+    """``seg[j]``: unit vector of segment j (nodes j -> j+1), j = 0 .. N-2; ``tang[i]``:
+    unit tangent at node i, the bisector of its two segments (an end: its segment).
+    ``inv`` (N,) is scratch."""
+    if X.shape[1] == 2:
+        _directions(X, seg, tang, inv, 2)
+    else:
+        _directions(X, seg, tang, inv, 3)

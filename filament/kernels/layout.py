@@ -66,7 +66,7 @@ N_COLUMNS = 3
 
 Model = namedtuple("Model", "par fam fpar tpar W sigma")
 State = namedtuple("State", "X Xp Xpp tau taup V Vp lrem lremp lrempp sends sendsp code pin sc diag")
-Work = namedtuple("Work", "Xs d1 d2 d3 d4 pts3 u3 J3 seg tang stiff wstar hist blk rhs aug "
+Work = namedtuple("Work", "Xs inv pts3 u3 J3 seg tang stiff wstar hist blk rhs aug "
                           "Xnew tau_new Xdot wvel T_out end_out ends stencil "
                           "nl_x nl_t nl_f nl_fp nl_v nl_off nl_h "
                           "ot_u ot_prev ot_x ot_tgt ot_f ot_fp ot_w ot_sph ot_probe ot_probe_u ot_probe_prev")
@@ -123,8 +123,8 @@ def allocate_work(N: int, d: int, nonlocal_sbt: bool = False, others: bool = Fal
     nn = N if nonlocal_sbt else 0
     no = N if others else 0
     return Work(
-        Xs=np.zeros((N, d)), d1=np.zeros((N, d)), d2=np.zeros((N, d)), d3=np.zeros((N, d)),
-        d4=np.zeros((N, d)), pts3=np.zeros((N, 3)), u3=np.zeros((N, 3)), J3=np.zeros((N, 3, 3)),
+        Xs=np.zeros((N, d)), inv=np.zeros(N), pts3=np.zeros((N, 3)), u3=np.zeros((N, 3)),
+        J3=np.zeros((N, 3, 3)),
         seg=np.zeros((N, d)), tang=np.zeros((N, d)), stiff=np.zeros(N), wstar=np.zeros(N),
         hist=np.zeros((N, d)), blk=np.zeros((N, 5, b, b)), rhs=np.zeros((N, b, N_COLUMNS)),
         aug=np.zeros((b, 3 * b + N_COLUMNS)), Xnew=np.zeros((N, d)), tau_new=np.zeros(N),

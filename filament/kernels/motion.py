@@ -125,10 +125,12 @@ def _motion_row(i, d, seg, tang, stiff, wstar, sigma, hist, u3, blk, rhs, c0, q,
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
 def node_rows(seg, tang, stiff, wstar, sigma, hist, u3, blk, rhs, c0, Ebar, iso, anis, h,
-              c4, h_c, h_t, h_h):
+              c4, h_c, h_t, h_h, skip_first=1, skip_last=0):
     """Rows of nodes 1 .. N-2 (their local rows 0 .. d-1 of every block, all written),
     and the constraint row of each of their blocks (row d), written while the block is
-    in cache; ``h(V) = h_c + h_t V_tail + h_h V_head`` the new segment length.
+    in cache; ``h(V) = h_c + h_t V_tail + h_h V_head`` the new segment length.  The rows
+    of nodes ``skip_first .. skip_last`` (none by default) are left out, for a solve
+    that assembles them itself (:func:`.banded.coupled_solve_assembling`).
 
     Block i holds ``(x_i, tau_(i-1))`` (see :mod:`.constraint`)."""
     N, d = tang.shape
@@ -139,14 +141,17 @@ def node_rows(seg, tang, stiff, wstar, sigma, hist, u3, blk, rhs, c0, Ebar, iso,
     # nodes two or more from either end have the interior stencil (without bending,
     # every node): their rows are written out (:mod:`.motion_rows`)
     first, last = (2, N - 3) if Ebar > 0.0 else (1, N - 2)
-    if d == 2:
-        interior_rows_d2(seg, tang, stiff, wstar, sigma, hist, u3, blk, rhs, c0, q, iso, anis,
-                         ih, ih2, i2h, h_c, h_t, h_h, first, last)
-    else:
-        interior_rows_d3(seg, tang, stiff, wstar, sigma, hist, u3, blk, rhs, c0, q, iso, anis,
-                         ih, ih2, i2h, h_c, h_t, h_h, first, last)
+    for lo, hi in ((first, min(last, skip_first - 1)), (max(first, skip_last + 1), last)):
+        if lo > hi:
+            continue
+        if d == 2:
+            interior_rows_d2(blk, rhs, lo, hi, seg, tang, stiff, wstar, sigma, hist, u3, c0, q,
+                             iso, anis, ih, ih2, i2h, h_c, h_t, h_h)
+        else:
+            interior_rows_d3(blk, rhs, lo, hi, seg, tang, stiff, wstar, sigma, hist, u3, c0, q,
+                             iso, anis, ih, ih2, i2h, h_c, h_t, h_h)
     for i in range(1, N - 1):
-        if first <= i <= last:
+        if first <= i <= last or skip_first <= i <= skip_last:
             continue
         bending_stencil(i, N, c4)
         if d == 2:

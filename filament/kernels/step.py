@@ -29,9 +29,9 @@ import math
 from numba import njit
 
 from ..laws import skein_radius, slenderness, sphere_drag, thread_drag
-from .banded import block_banded_solve
+from .banded import coupled_solve_assembling
 from .bdf import bdf_coefficients, bdf_update
-from .derivatives import (bdf_history, first_nonfinite, node_tangents, segment_directions,
+from .derivatives import (bdf_history, directions_and_tangents, first_nonfinite,
                           segment_extremes)
 from .constraint import constraint_rows
 from .ends import (end_row, end_tension_correction, end_tension_weights, free_end_stiffness,
@@ -157,14 +157,27 @@ def _swap_columns(rhs):
 
 @njit(cache=True, error_model="numpy")
 def combine(wk, V0, V1):
-    """x and tau at t^(n+1) for the peel speeds V0 (tail) and V1 (head)."""
+    """x and tau at t^(n+1) for the peel speeds V0 (tail) and V1 (head).
+
+    A column whose speed is zero is left out: it may not have been solved (an end that
+    does not peel), and its entries are then whatever the rows left there."""
     N, d = wk.Xnew.shape
     rhs = wk.rhs
     for i in range(N):
         for a in range(d):
-            wk.Xnew[i, a] = rhs[i, a, 0] + V0 * rhs[i, a, 1] + V1 * rhs[i, a, 2]
+            x = rhs[i, a, 0]
+            if V0 != 0.0:
+                x = x + V0 * rhs[i, a, 1]
+            if V1 != 0.0:
+                x = x + V1 * rhs[i, a, 2]
+            wk.Xnew[i, a] = x
     for j in range(N - 1):   # tau_j is the tension slot of block j + 1
-        wk.tau_new[j] = rhs[j + 1, d, 0] + V0 * rhs[j + 1, d, 1] + V1 * rhs[j + 1, d, 2]
+        x = rhs[j + 1, d, 0]
+        if V0 != 0.0:
+            x = x + V0 * rhs[j + 1, d, 1]
+        if V1 != 0.0:
+            x = x + V1 * rhs[j + 1, d, 2]
+        wk.tau_new[j] = x
     wk.tau_new[N - 1] = 0.0
 
 
@@ -263,8 +276,8 @@ def solve_step(model, st, wk):
             # the other threads' flow at this thread's nodes, explicit (kernels/interactions.py)
             add_other_threads_flow(model, st, wk)
         # ---- 3. the coupled system, solved for the peel speeds' three columns
-        assemble(model, st, wk, c0, eta, iso, anis, h_op, h_c, h_t, h_h)
-        smallest = solve_coupled(wk, st.code, N, par[P_E])
+        assemble(model, st, wk, c0, eta, iso, anis, h_op, h_c, h_t, h_h, False)
+        smallest = solve_coupled(model, wk, st.code, N, c0, eta, iso, anis, h_op, h_c, h_t, h_h)
         st.diag[D_PIVOT] = smallest
         if smallest == 0.0:
             return ST_SINGULAR
@@ -398,8 +411,7 @@ def drag_coefficients(par, code, es, h_op, N):
 @njit(cache=True, error_model="numpy")
 def geometry(wk):
     """Unit segment directions and node tangents of the extrapolated shape."""
-    segment_directions(wk.Xs, wk.seg)
-    node_tangents(wk.seg, wk.tang)
+    directions_and_tangents(wk.Xs, wk.seg, wk.tang, wk.inv)
 
 
 @njit(cache=True, error_model="numpy")
@@ -424,15 +436,18 @@ def frozen_coefficients(model, st, wk, first, ea, eb, iso, predictor):
 
 
 @njit(cache=True, error_model="numpy")
-def assemble(model, st, wk, c0, eta, iso, anis, h_op, h_c, h_t, h_h):
+def assemble(model, st, wk, c0, eta, iso, anis, h_op, h_c, h_t, h_h, interior=True):
     """The rows of the coupled system into ``wk.blk`` / ``wk.rhs``: motion rows of the
     interior nodes with their blocks' inextensibility rows, the two end rows and the
-    end blocks' inextensibility rows."""
+    end blocks' inextensibility rows.  ``interior=False`` leaves out the rows that
+    :func:`solve_coupled` assembles as it eliminates them (3 .. N-3)."""
     es = wk.ends
     Ebar = model.par[P_E] / eta
     N = st.X.shape[0]
+    skip_first, skip_last = (1, 0) if interior else (3, N - 3)
     node_rows(wk.seg, wk.tang, wk.stiff, wk.wstar, model.sigma, wk.hist, wk.u3, wk.blk,
-              wk.rhs, c0, Ebar, iso, anis, h_op, wk.stencil, h_c, h_t, h_h)
+              wk.rhs, c0, Ebar, iso, anis, h_op, wk.stencil, h_c, h_t, h_h, skip_first,
+              skip_last)
     for e in range(2):
         end_row(e, int(es[E_KIND + e]), wk.seg, wk.tang, wk.hist, wk.u3, st.pin, wk.blk,
                 wk.rhs, c0, Ebar, iso, anis, h_op, eta, es[E_ZETA + e], es[E_TCORR + e],
@@ -442,18 +457,26 @@ def assemble(model, st, wk, c0, eta, iso, anis, h_op, h_c, h_t, h_h):
 
 
 @njit(cache=True, error_model="numpy")
-def solve_coupled(wk, code, N, E):
-    """Solve the assembled system in place, one right-hand-side column per peeling end
-    besides the particular one; returns the smallest relative pivot (0: singular)."""
+def solve_coupled(model, wk, code, N, c0, eta, iso, anis, h_op, h_c, h_t, h_h):
+    """Solve the system in place, one right-hand-side column per peeling end besides
+    the particular one; returns the smallest relative pivot (0: singular).  The rows
+    3 .. N-3 are assembled by the solve as it reaches them (:func:`assemble` with
+    ``interior=False`` writes the others); the arguments are :func:`assemble`'s."""
     # one skein (the usual case) solves the head's column in the tail's slot and
     # moves it back
     tail_sk = is_skein(code[0])
     head_sk = is_skein(code[1])
     ncol = 1 + int(tail_sk) + int(head_sk)
-    if head_sk and not tail_sk:
+    swap = head_sk and not tail_sk
+    if swap:
         _swap_columns(wk.rhs)
-    smallest = block_banded_solve(wk.blk, wk.rhs, N, ncol, 2 if E > 0.0 else 1, 2, wk.aug)
-    if head_sk and not tail_sk:
+    E = model.par[P_E]
+    ih = 1.0 / h_op
+    ih2 = ih * ih
+    rows = (wk.seg, wk.tang, wk.stiff, wk.wstar, model.sigma, wk.hist, wk.u3, c0,
+            E / eta * ih2 * ih2, iso, anis, ih, ih2, 0.5 * ih, h_c, h_t, h_h, swap)
+    smallest = coupled_solve_assembling(wk.blk, wk.rhs, N, ncol, 2 if E > 0.0 else 1, rows)
+    if swap:
         _swap_columns(wk.rhs)
     return smallest
 
@@ -809,8 +832,8 @@ def _drop_stale_caches():
     import sys
 
     from . import (banded, banded_rows, bdf, constraint, control, derivatives, disturbance, ends,
-                   flow, interactions, layout, motion, nonlocal_flow, nonlocal_sbt, skein,
-                   sphere_flow)
+                   flow, interactions, layout, motion, motion_rows, nonlocal_flow, nonlocal_sbt,
+                   skein, sphere_flow)
     from .. import laws
     from .cache import drop_stale_caches
     # the multi-thread kernels inline this step too; they are named by their file only
@@ -820,7 +843,8 @@ def _drop_stale_caches():
     threads = SimpleNamespace(__file__=str(Path(__file__).with_name("threads.py")))
     drop_stale_caches([sys.modules[__name__], banded, banded_rows, bdf, constraint, control,
                        derivatives, disturbance, ends, flow, interactions, layout, motion,
-                       nonlocal_flow, nonlocal_sbt, skein, sphere_flow, laws, threads])
+                       motion_rows, nonlocal_flow, nonlocal_sbt, skein, sphere_flow, laws,
+                       threads])
 
 
 _drop_stale_caches()
