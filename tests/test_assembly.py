@@ -96,3 +96,39 @@ def test_written_out_motion_rows_match_the_general_rows(dims, Ebar):
     scale = np.abs(B0).max(axis=(2, 3), keepdims=True)
     assert (np.abs(B1 - B0) <= 2e-15 * scale).all()
     assert (np.abs(R1 - R0) <= 2e-15 * np.abs(R0).max(axis=(1, 2), keepdims=True)).all()
+
+
+@pytest.mark.parametrize("dims", [2, 3])
+@pytest.mark.parametrize("bending", [False, True])
+@pytest.mark.parametrize("skein", [False, True])
+def test_solve_assembling_the_interior_rows_matches_the_assembled_solve(dims, bending, skein):
+    """The step's solve builds rows 3 .. N-3 inside the sweep; against the same system
+    assembled in full and solved by the general block solver (with the head's peel-speed
+    column moved to slot 1 and back, as the step does), to 1e-10 relative as the block
+    solver against dense LU (tests/test_banded.py).  The unsolved columns' stale entries
+    must not leak into the solved ones."""
+    from filament.kernels.banded import block_banded_solve
+
+    f = Filament(bench_scene(24, bending=bending, skein=skein, dims=dims))
+    f.advance(3)
+    m, st, wk = f.model, f.state, f._work
+    N = st.X.shape[0]
+    S.geometry(wk)
+    args = (150.0, 1e-3, 1.2, 0.8, 1.1e-5, 1.05e-5, 3e-4, 7e-4)
+    S.assemble(m, st, wk, *args)
+    blk, rhs = wk.blk.copy(), wk.rhs.copy()
+    ncol = 2 if skein else 1
+    if skein:
+        rhs[:, :, [1, 2]] = rhs[:, :, [2, 1]]
+    assert block_banded_solve(blk, rhs, N, ncol, 2 if bending else 1, 2, wk.aug) > 0.0
+    if skein:
+        rhs[:, :, [1, 2]] = rhs[:, :, [2, 1]]
+    wk.blk[...] = np.nan
+    wk.rhs[...] = np.nan
+    S.assemble(m, st, wk, *args, False)
+    assert np.isnan(wk.blk[3:N - 2]).all()      # the interior rows are left to the solve
+    wk.rhs[3:N - 2] = 1e300                     # stale, but finite
+    assert S.solve_coupled(m, wk, st.code, N, *args) > 0.0
+    cols = [0, 2] if skein else [0]
+    got, want = wk.rhs[:, :, cols], rhs[:, :, cols]
+    assert np.abs(got - want).max() <= 1e-10 * np.abs(want).max()

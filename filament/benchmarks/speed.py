@@ -103,19 +103,36 @@ def main(argv=None) -> int:
     p.add_argument("--sizes", default=",".join(map(str, SIZES)), help="comma-separated N")
     p.add_argument("--quick", action="store_true", help="N = 64, 1024, 4096 and the planar cases only")
     p.add_argument("--seconds", type=float, default=0.3, help="time per measurement")
+    p.add_argument("--rounds", type=int, default=1,
+                   help="measure every row this many times, the rounds one after the other, "
+                        "and print each row's best (a shared machine's load comes in bursts)")
     args = p.parse_args(argv)
+    if args.rounds < 1:
+        p.error("--rounds must be at least 1")
     sizes = [64, 1024, 4096] if args.quick else [int(s) for s in args.sizes.split(",")]
     configs = [(2, False, False), (2, True, False), (2, False, True), (2, True, True)]
     if not args.quick:
         configs += [(3, False, True), (3, True, True)]
-    print(f"machine: {machine()}; one core (numba, no threads); times are process CPU time")
+    print(f"machine: {machine()}; one core (numba, no threads); times are process CPU time"
+          + (f"; each row the best of {args.rounds} rounds" if args.rounds > 1 else ""))
     print()
+    best = {}
+    for _ in range(args.rounds - 1):
+        for dims, bending, skein in configs:
+            for n in sizes:
+                r = measure(n, bending=bending, skein=skein, dims=dims, seconds=args.seconds)
+                key = (dims, bending, skein, n)
+                if key not in best or r["step_s"] < best[key]["step_s"]:
+                    best[key] = r
     print("| dims | bending | skein | N | us/step | node-steps/s | steps/s | wall us/step | bytes/node |")
     print("|---|---|---|---:|---:|---:|---:|---:|---:|")
     summary = []
     for dims, bending, skein in configs:
-        rows = [measure(n, bending=bending, skein=skein, dims=dims, seconds=args.seconds)
-                for n in sizes]
+        rows = []
+        for n in sizes:
+            r = measure(n, bending=bending, skein=skein, dims=dims, seconds=args.seconds)
+            b = best.get((dims, bending, skein, n))
+            rows.append(r if b is None or r["step_s"] < b["step_s"] else b)
         for r in rows:
             print(f"| {dims}-D | {'yes' if bending else 'no'} | {'yes' if skein else 'no'} | "
                   f"{r['nodes']} | {1e6 * r['step_s']:.1f} | {r['node_steps_per_s']:.3g} | "
