@@ -18,7 +18,9 @@ the first row's tension column out of reach); :mod:`.banded_rows` has their arit
 written out for d = 2 and 3, one row of the block row at a time, so that few values are
 live at once (the general path below updates the blocks through views of one array, so
 every store may alias every later load).  The two paths do the same operations in the
-same order, and both are compiled to fuse multiply-adds.
+same order, and both are compiled to fuse multiply-adds.  The step's own solve,
+:func:`coupled_solve_assembling`, runs the same elimination but builds those rows inside
+the sweep (:mod:`.motion_rows`), so they are never stored.
 
 :func:`tridiagonal_solve` (three right-hand sides) is kept for the scalar tension
 problems of the benchmarks and tests.

@@ -4,7 +4,9 @@
 :func:`interior_rows_d2` / ``_d3`` write the motion rows of nodes ``first .. last`` and
 the constraint row of their blocks, with the interior bending stencil
 ``(1, -4, 6, -4, 1)``: the arithmetic of :func:`filament.kernels.motion.node_rows`
-for those nodes, term by term.
+for those nodes, term by term.  :func:`fused_rows_d2` / ``_d3`` are the block solve's
+forward sweep over the same rows, each built from those expressions just before it is
+eliminated (:func:`filament.kernels.banded.coupled_solve_assembling`).
 """
 from numba import njit
 

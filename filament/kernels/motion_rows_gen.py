@@ -11,6 +11,10 @@ so each entry of a row is one expression of a dozen numbers of the node, stored 
 by index (a view of the block, or an array handed to an inlined helper, costs two
 atomic reference counts per node).  The arithmetic is that of :mod:`.motion` and
 :mod:`.constraint`, term by term.
+
+The same expressions also feed the block solve's forward sweep
+(:func:`.banded_rows_gen.emit_forward`): ``fused_rows_d2`` / ``_d3`` build each interior
+row where the sweep eliminates it, so the step never stores those rows at all.
 """
 from __future__ import annotations
 
@@ -22,7 +26,9 @@ HEADER = '''"""Rows of the interior nodes of the coupled system, written out for
 :func:`interior_rows_d2` / ``_d3`` write the motion rows of nodes ``first .. last`` and
 the constraint row of their blocks, with the interior bending stencil
 ``(1, -4, 6, -4, 1)``: the arithmetic of :func:`filament.kernels.motion.node_rows`
-for those nodes, term by term.
+for those nodes, term by term.  :func:`fused_rows_d2` / ``_d3`` are the block solve's
+forward sweep over the same rows, each built from those expressions just before it is
+eliminated (:func:`filament.kernels.banded.coupled_solve_assembling`).
 """
 from numba import njit
 '''
