@@ -51,59 +51,12 @@ def test_written_out_motion_rows_are_their_generators_output():
 
 
 @pytest.mark.parametrize("dims", [2, 3])
-@pytest.mark.parametrize("Ebar", [0.0, 3e-9])
-def test_written_out_motion_rows_match_the_general_rows(dims, Ebar):
-    """The interior rows (written out) against the general row function of the ends, on
-    random inputs: the same arithmetic but where the compiler fuses a multiply and an add
-    differently, so agreement to a few units in the last place of each block's largest
-    entry (2e-15 relative)."""
-    from numba import njit
-
-    from filament.kernels.constraint import constraint_row
-    from filament.kernels.motion import _motion_row, bending_stencil, node_rows
-
-    @njit
-    def general(seg, tang, stiff, wstar, sigma, hist, u3, blk, rhs, c0, Ebar, iso, anis, h,
-                c4, h_c, h_t, h_h):
-        N, d = tang.shape
-        ih = 1.0 / h
-        q = Ebar * ih ** 4
-        for i in range(1, N - 1):
-            bending_stencil(i, N, c4)
-            if d == 2:
-                _motion_row(i, 2, seg, tang, stiff, wstar, sigma, hist, u3, blk, rhs, c0, q,
-                            iso, anis, ih, ih * ih, 0.5 * ih, c4)
-                constraint_row(i, 2, seg, blk, rhs, ih, h_c, h_t, h_h)
-            else:
-                _motion_row(i, 3, seg, tang, stiff, wstar, sigma, hist, u3, blk, rhs, c0, q,
-                            iso, anis, ih, ih * ih, 0.5 * ih, c4)
-                constraint_row(i, 3, seg, blk, rhs, ih, h_c, h_t, h_h)
-
-    rng = np.random.default_rng(7)
-    N, d = 24, dims
-    unit = lambda v: v / np.linalg.norm(v, axis=1)[:, None]   # noqa: E731
-    args = (unit(rng.normal(size=(N, d))), unit(rng.normal(size=(N, d))), rng.random(N),
-            rng.normal(size=N), rng.random(N), rng.normal(size=(N, d)), rng.normal(size=(N, 3)))
-    h = 1e-3 / (N - 1)
-    out = []
-    for fn in (general, node_rows):
-        blk = np.full((N, 5, d + 1, d + 1), np.nan)
-        rhs = np.full((N, d + 1, 3), np.nan)
-        fn(*args, blk, rhs, 1.5e5, Ebar, 1.2, 0.8, h, np.zeros(5), 1.01 * h, 0.3, 0.2)
-        out.append((blk[1:N - 1], rhs[1:N - 1]))
-    (B0, R0), (B1, R1) = out
-    assert np.isfinite(B1).all() and np.isfinite(R1).all()
-    scale = np.abs(B0).max(axis=(2, 3), keepdims=True)
-    assert (np.abs(B1 - B0) <= 2e-15 * scale).all()
-    assert (np.abs(R1 - R0) <= 2e-15 * np.abs(R0).max(axis=(1, 2), keepdims=True)).all()
-
-
-@pytest.mark.parametrize("dims", [2, 3])
 @pytest.mark.parametrize("bending", [False, True])
 @pytest.mark.parametrize("skein", [False, True])
 def test_solve_assembling_the_interior_rows_matches_the_assembled_solve(dims, bending, skein):
-    """The step's solve builds rows 3 .. N-3 inside the sweep; against the same system
-    assembled in full and solved by the general block solver (with the head's peel-speed
+    """The step's solve builds rows 3 .. N-3 inside the sweep from written-out
+    expressions; against the same system assembled in full by the general rows
+    (:func:`filament.kernels.motion.node_rows`) and solved by the general block solver (with the head's peel-speed
     column moved to slot 1 and back, as the step does), to 1e-10 relative as the block
     solver against dense LU (tests/test_banded.py).  The unsolved columns' stale entries
     must not leak into the solved ones."""

@@ -34,7 +34,6 @@ explicitly by the unknown ones (each a right-hand-side column).
 from numba import njit
 
 from .constraint import constraint_row
-from .motion_rows import interior_rows_d2, interior_rows_d3
 
 
 
@@ -138,22 +137,17 @@ def node_rows(seg, tang, stiff, wstar, sigma, hist, u3, blk, rhs, c0, Ebar, iso,
     ih2 = ih * ih
     i2h = 0.5 * ih
     q = Ebar * ih2 * ih2
-    # nodes two or more from either end have the interior stencil (without bending,
-    # every node): their rows are written out (:mod:`.motion_rows`)
-    first, last = (2, N - 3) if Ebar > 0.0 else (1, N - 2)
-    for lo, hi in ((first, min(last, skip_first - 1)), (max(first, skip_last + 1), last)):
-        if lo > hi:
-            continue
-        if d == 2:
-            interior_rows_d2(blk, rhs, lo, hi, seg, tang, stiff, wstar, sigma, hist, u3, c0, q,
-                             iso, anis, ih, ih2, i2h, h_c, h_t, h_h)
-        else:
-            interior_rows_d3(blk, rhs, lo, hi, seg, tang, stiff, wstar, sigma, hist, u3, c0, q,
-                             iso, anis, ih, ih2, i2h, h_c, h_t, h_h)
     for i in range(1, N - 1):
-        if first <= i <= last or skip_first <= i <= skip_last:
+        if skip_first <= i <= skip_last:
             continue
-        bending_stencil(i, N, c4)
+        if Ebar > 0.0 and (i <= 1 or i >= N - 2):
+            bending_stencil(i, N, c4)
+        else:
+            c4[0] = 1.0
+            c4[1] = -4.0
+            c4[2] = 6.0
+            c4[3] = -4.0
+            c4[4] = 1.0
         if d == 2:
             _motion_row(i, 2, seg, tang, stiff, wstar, sigma, hist, u3, blk, rhs, c0, q, iso,
                         anis, ih, ih2, i2h, c4)
