@@ -23,7 +23,7 @@ from scipy.optimize import brentq
 
 from filament.cli import main
 from filament.flows import FlowField, pack_time
-from filament.kernels.flow import evaluate_flow, evaluate_flow_at, time_factor
+from filament.kernels.flow import evaluate_flow, evaluate_flow_at, evaluate_flow_on, time_factor
 from filament.runner import run_scene
 from filament.scene import FlowTime, load_scene, with_settings
 
@@ -144,6 +144,39 @@ def test_evaluate_flow_at_without_time_is_evaluate_flow(scene):
     evaluate_flow(fam, par, pts, u1, J1)
     evaluate_flow_at(fam, par, ff.time_params, 0.123, pts, u2, J2)
     assert np.array_equal(u1, u2) and np.array_equal(J1, J2)
+
+
+def _every_flow_scene():
+    """The bundled scenes, one per flow kind and time factor."""
+    seen = {}
+    for path in sorted((REPO / "scenarios").glob("*/*.toml")):
+        flow = load_scene(path).flow
+        key = (flow.kind, None if flow.time is None else flow.time.kind)
+        seen.setdefault(key, path)
+    return list(seen.values())
+
+
+@pytest.mark.parametrize("scene", _every_flow_scene(), ids=lambda p: p.stem)
+def test_planar_points_give_the_flow_at_z_zero(scene):
+    """A planar thread's nodes (two coordinates) get the velocity of the same points with
+    z = 0, to the bit (the step of a 2-D run uses them so); without ``gradient`` the
+    gradient array is left as it was (a step with bending never reads it)."""
+    ff = FlowField(load_scene(scene).flow)
+    fam, par = ff.pack()
+    rng = np.random.default_rng(1)
+    pts2 = rng.uniform(-1e-3, 1e-3, (16, 2))
+    pts3 = np.zeros((16, 3))
+    pts3[:, :2] = pts2
+    u3, J3 = np.empty((16, 3)), np.empty((16, 3, 3))
+    evaluate_flow_at(fam, par, ff.time_params, 0.123, pts3, u3, J3)
+    u2, J2 = np.empty((16, 3)), np.empty((16, 3, 3))
+    evaluate_flow_on(fam, par, ff.time_params, 0.123, pts2, u2, J2, True)
+    assert np.array_equal(u2, u3) and np.array_equal(J2, J3)
+    u2[:] = np.nan
+    J2[:] = 7.0
+    evaluate_flow_on(fam, par, ff.time_params, 0.123, pts2, u2, J2, False)
+    assert np.array_equal(u2, u3)
+    assert np.all(J2 == 7.0)
 
 
 # ---------------------------------------------------------------- reduced model, case B

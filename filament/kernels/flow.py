@@ -7,7 +7,9 @@ Pure functions of arrays; the parameter layouts (``params`` of the steady field,
   time-periodic cellular flow at phase 0, no time factor);
 * :func:`evaluate_flow_at` ``(family, params, tpar, t, pts, u, jac)``: the field at time
   ``t``: the cellular cell boundaries shifted by ``b sin(omega t)`` and everything times
-  :func:`time_factor` ``(tpar, t)``.
+  :func:`time_factor` ``(tpar, t)``;
+* :func:`evaluate_flow_on` ``(..., gradient)``: the same on points of two or three
+  coordinates (a planar thread's nodes, z = 0), the gradient only where asked for.
 """
 import math
 
@@ -153,42 +155,76 @@ def _spline_piece(x, params):
 @njit(cache=True, error_model="numpy")
 def evaluate_flow(family, params, pts, u, jac):
     """Fill ``u[i]`` and ``jac[i] = du/dx`` of the steady field at 3-D points ``pts[i]``."""
-    _evaluate(family, params, 0.0, pts, u, jac)
+    _evaluate(family, params, 0.0, pts, u, jac, True)
 
 
 @njit(cache=True, error_model="numpy")
 def evaluate_flow_at(family, params, tpar, t, pts, u, jac):
     """Fill ``u[i]`` and ``jac[i] = du/dx`` at 3-D points ``pts[i]`` and time ``t``."""
-    _evaluate(family, params, t, pts, u, jac)
+    evaluate_flow_on(family, params, tpar, t, pts, u, jac, True)
+
+
+@njit(cache=True, error_model="numpy")
+def evaluate_flow_on(family, params, tpar, t, pts, u, jac, gradient):
+    """Fill ``u[i]`` (three components) at points ``pts[i]`` of two or three coordinates
+    (two: the plane z = 0) and time ``t``; with ``gradient``, also ``jac[i] = du/dx``
+    (else ``jac`` is left as it is)."""
+    _evaluate(family, params, t, pts, u, jac, gradient)
     f = time_factor(tpar, t)
     if f != 1.0:
         for i in range(pts.shape[0]):
             for a in range(3):
                 u[i, a] *= f
-                for b in range(3):
-                    jac[i, a, b] *= f
+                if gradient:
+                    for b in range(3):
+                        jac[i, a, b] *= f
 
 
 @njit(cache=True, error_model="numpy")
-def _evaluate(family, params, t, pts, u, jac):
+def _evaluate(family, params, t, pts, u, jac, gradient):
     """The field of ``family`` at time ``t`` without the time factor (only the
-    cellular family's oscillating cell boundaries depend on ``t``)."""
+    cellular family's oscillating cell boundaries depend on ``t``).  ``pts`` has two
+    or three columns (z = 0 for two); ``jac`` is written only with ``gradient``."""
     npts = pts.shape[0]
+    planar = pts.shape[1] == 2
     if family != AFFINE:  # the affine branch assigns every entry itself
         for i in range(npts):
             for a in range(3):
                 u[i, a] = 0.0
-                for b in range(3):
-                    jac[i, a, b] = 0.0
+                if gradient:
+                    for b in range(3):
+                        jac[i, a, b] = 0.0
     if family == AFFINE:
-        for i in range(npts):
+        if planar:
+            # z = 0 (the same operations as three coordinates, in the same order)
             for a in range(3):
-                acc = params[a]
-                for b in range(3):
-                    g = params[6 + 3 * a + b]
-                    acc += g * (pts[i, b] - params[3 + b])
-                    jac[i, a, b] = g
-                u[i, a] = acc
+                g0 = params[6 + 3 * a]
+                g1 = params[7 + 3 * a]
+                uz = params[8 + 3 * a] * (0.0 - params[5])
+                for i in range(npts):
+                    u[i, a] = ((params[a] + g0 * (pts[i, 0] - params[3]))
+                               + g1 * (pts[i, 1] - params[4])) + uz
+        elif gradient:
+            for i in range(npts):
+                for a in range(3):
+                    acc = params[a]
+                    for b in range(3):
+                        g = params[6 + 3 * a + b]
+                        acc += g * (pts[i, b] - params[3 + b])
+                        jac[i, a, b] = g
+                    u[i, a] = acc
+        else:
+            for i in range(npts):
+                for a in range(3):
+                    acc = params[a]
+                    for b in range(3):
+                        acc += params[6 + 3 * a + b] * (pts[i, b] - params[3 + b])
+                    u[i, a] = acc
+        if planar and gradient:
+            for i in range(npts):
+                for a in range(3):
+                    for b in range(3):
+                        jac[i, a, b] = params[6 + 3 * a + b]
     elif family == PROFILE:
         n = int(params[0])
         xs = params[1:1 + n]
@@ -213,9 +249,10 @@ def _evaluate(family, params, t, pts, u, jac):
             y = pts[i, 1]
             u[i, 0] = f
             u[i, 1] = -y * fp
-            jac[i, 0, 0] = fp
-            jac[i, 1, 0] = -y * fpp
-            jac[i, 1, 1] = -fp
+            if gradient:
+                jac[i, 0, 0] = fp
+                jac[i, 1, 0] = -y * fpp
+                jac[i, 1, 1] = -fp
     elif family == SUCTION:
         u0 = params[0]
         gape = params[1]
@@ -230,7 +267,7 @@ def _evaluate(family, params, t, pts, u, jac):
         for i in range(npts):
             rx = pts[i, 0] - mx
             ry = pts[i, 1] - my
-            rz = pts[i, 2] - mz
+            rz = (0.0 if planar else pts[i, 2]) - mz
             xi = rx * dx + ry * dy + rz * dz
             yp = rx * px + ry * py
             z = xi / gape
@@ -252,7 +289,7 @@ def _evaluate(family, params, t, pts, u, jac):
             u[i, 1] = ua * dy + up * py
             u[i, 2] = ua * dz
             # grad of ua: -ds * d_hat; grad of up: yp*dds*d_hat + ds*p_hat
-            for a in range(3):
+            for a in range(3 if gradient else 0):
                 da = dx if a == 0 else (dy if a == 1 else dz)
                 pa = px if a == 0 else (py if a == 1 else 0.0)
                 for b in range(3):
@@ -272,7 +309,8 @@ def _evaluate(family, params, t, pts, u, jac):
             sy, cy = math.sin(k * pts[i, 1]), math.cos(k * pts[i, 1])
             u[i, 0] = U * sx * cy
             u[i, 1] = -U * cx * sy
-            jac[i, 0, 0] = U * k * cx * cy
-            jac[i, 0, 1] = -U * k * sx * sy
-            jac[i, 1, 0] = U * k * sx * sy
-            jac[i, 1, 1] = -U * k * cx * cy
+            if gradient:
+                jac[i, 0, 0] = U * k * cx * cy
+                jac[i, 0, 1] = -U * k * sx * sy
+                jac[i, 1, 0] = U * k * sx * sy
+                jac[i, 1, 1] = -U * k * cx * cy
