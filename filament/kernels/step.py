@@ -36,7 +36,7 @@ from .derivatives import (bdf_history, directions_and_tangents, first_nonfinite,
 from .constraint import constraint_rows
 from .ends import (end_row, end_tension_correction, end_tension_weights, free_end_stiffness,
                    is_sphere)
-from .flow import evaluate_flow_at
+from .flow import evaluate_flow_on
 from .layout import (BAD_PEEL, BAD_POSITION, BAD_STEP, BAD_TENSION, D_BADNODE, D_BADQTY,
                      D_BADVAL, D_CLAMPS, D_DEFECT, D_EXPLICIT, D_LENERR, D_MAXLENERR, D_MAXT,
                      D_MINT, D_PIVOT, D_T50, D_TDEP0, END_BEAD, END_FREE, P_ALPHA, P_DT, P_E,
@@ -133,15 +133,17 @@ def history(st, wk, idt, first, ha, hb):
 
 @njit(cache=True, error_model="numpy")
 def flow_at_shape(model, wk, t):
-    """u and grad u on the extrapolated shape at t^(n+1) (steady flows: ``tpar = [0]``)."""
+    """u on the extrapolated shape at t^(n+1) (steady flows: ``tpar = [0]``), and grad u
+    where a step reads it: without bending (the ill-posedness check's scale).  A planar
+    thread's points in 3-D (``wk.pts3``) are written only for the spheres' own flow."""
     N, d = wk.Xs.shape
-    if d == 3:
-        evaluate_flow_at(model.fam, model.fpar, model.tpar, t, wk.Xs, wk.u3, wk.J3)
-    else:
+    par = model.par
+    if d == 2 and par[P_SKEIN_FLOW] > 0.0:
         for i in range(N):
             for a in range(3):
                 wk.pts3[i, a] = wk.Xs[i, a] if a < d else 0.0
-        evaluate_flow_at(model.fam, model.fpar, model.tpar, t, wk.pts3, wk.u3, wk.J3)
+    evaluate_flow_on(model.fam, model.fpar, model.tpar, t, wk.Xs, wk.u3, wk.J3,
+                     par[P_E] == 0.0)
 
 
 @njit(cache=True, error_model="numpy")
