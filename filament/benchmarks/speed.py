@@ -117,22 +117,24 @@ def main(argv=None) -> int:
           + (f"; each row the best of {args.rounds} rounds" if args.rounds > 1 else ""))
     print()
     best = {}
+
+    def measure_best(dims, bending, skein, n):
+        """Measure the row once more; its best so far."""
+        r = measure(n, bending=bending, skein=skein, dims=dims, seconds=args.seconds)
+        key = (dims, bending, skein, n)
+        if key not in best or r["step_s"] < best[key]["step_s"]:
+            best[key] = r
+        return best[key]
+
     for _ in range(args.rounds - 1):
         for dims, bending, skein in configs:
             for n in sizes:
-                r = measure(n, bending=bending, skein=skein, dims=dims, seconds=args.seconds)
-                key = (dims, bending, skein, n)
-                if key not in best or r["step_s"] < best[key]["step_s"]:
-                    best[key] = r
+                measure_best(dims, bending, skein, n)
     print("| dims | bending | skein | N | us/step | node-steps/s | steps/s | wall us/step | bytes/node |")
     print("|---|---|---|---:|---:|---:|---:|---:|---:|")
     summary = []
     for dims, bending, skein in configs:
-        rows = []
-        for n in sizes:
-            r = measure(n, bending=bending, skein=skein, dims=dims, seconds=args.seconds)
-            b = best.get((dims, bending, skein, n))
-            rows.append(r if b is None or r["step_s"] < b["step_s"] else b)
+        rows = [measure_best(dims, bending, skein, n) for n in sizes]
         for r in rows:
             print(f"| {dims}-D | {'yes' if bending else 'no'} | {'yes' if skein else 'no'} | "
                   f"{r['nodes']} | {1e6 * r['step_s']:.1f} | {r['node_steps_per_s']:.3g} | "

@@ -140,14 +140,7 @@ def node_rows(seg, tang, stiff, wstar, sigma, hist, u3, blk, rhs, c0, Ebar, iso,
     for i in range(1, N - 1):
         if skip_first <= i <= skip_last:
             continue
-        if Ebar > 0.0 and (i <= 1 or i >= N - 2):
-            bending_stencil(i, N, c4)
-        else:
-            c4[0] = 1.0
-            c4[1] = -4.0
-            c4[2] = 6.0
-            c4[3] = -4.0
-            c4[4] = 1.0
+        bending_stencil(i, N, c4)
         if d == 2:
             _motion_row(i, 2, seg, tang, stiff, wstar, sigma, hist, u3, blk, rhs, c0, q, iso,
                         anis, ih, ih2, i2h, c4)
