@@ -54,7 +54,7 @@ def test_written_out_motion_rows_are_their_generators_output():
 @pytest.mark.parametrize("bending", [False, True])
 @pytest.mark.parametrize("skein", [False, True])
 def test_solve_assembling_the_interior_rows_matches_the_assembled_solve(dims, bending, skein):
-    """The step's solve builds rows 3 .. N-3 inside the sweep from written-out
+    """The step's solve builds rows 3 .. N-4 inside the sweep from written-out
     expressions; against the same system assembled in full by the general rows
     (:func:`filament.kernels.motion.node_rows`) and solved by the general block solver (with the head's peel-speed
     column moved to slot 1 and back, as the step does), to 1e-10 relative as the block
@@ -79,8 +79,9 @@ def test_solve_assembling_the_interior_rows_matches_the_assembled_solve(dims, be
     wk.blk[...] = np.nan
     wk.rhs[...] = np.nan
     S.assemble(m, st, wk, *args, False)
-    assert np.isnan(wk.blk[3:N - 2]).all()      # the interior rows are left to the solve
-    wk.rhs[3:N - 2] = 1e300                     # stale, but finite
+    assert np.isnan(wk.blk[3:N - 3]).all()      # the interior rows are left to the solve
+    assert not np.isnan(wk.blk[N - 3]).any()
+    wk.rhs[3:N - 3] = 1e300                     # stale, but finite
     assert S.solve_coupled(m, wk, st.code, N, *args) > 0.0
     cols = [0, 2] if skein else [0]
     got, want = wk.rhs[:, :, cols], rhs[:, :, cols]

@@ -23,8 +23,10 @@ def _dense(blk, n):
 
 def _saddle_blocks(rng, n, b, lower, upper):
     """Random blocks shaped like the step's: dominant node rows, constraint rows with
-    no entry on their own tension, no tension entry two blocks left of the diagonal,
-    the first block with no tension coupling at all."""
+    no entry on their own tension and none right of the diagonal, no tension entry left
+    of the diagonal (but in the head's row, whose end tension reaches the segment before
+    its own) or two blocks to the right (but in the tail's), the first block with no
+    tension coupling at all."""
     blk = np.zeros((n, 5, b, b))
     d = b - 1
     for i in range(n):
@@ -35,6 +37,8 @@ def _saddle_blocks(rng, n, b, lower, upper):
         blk[i, 2, :d, :d] += 4.0 * np.eye(d)
         blk[i, :, d, :] = 0.0              # constraint row: x_(i-1) and x_i only
         blk[i, 0, :, d] = 0.0              # two blocks left: positions only
+        if i < n - 1:
+            blk[i, 1, :, d] = 0.0          # one block left: positions only (but the head row)
         if i > 0:
             blk[i, 4, :, d] = 0.0          # two blocks right: positions only (but the tail row)
         if i > 0:
@@ -49,17 +53,31 @@ def _saddle_blocks(rng, n, b, lower, upper):
     return blk
 
 
+def _pin(blk, i):
+    """Row i becomes a pinned end's: ``c0 x_i = c0 x_pin`` in its motion rows, which then
+    have no tension entry at all (a pinned head's diagonal block is singular until the
+    elimination of the row before it fills its tension column)."""
+    d = blk.shape[2] - 1
+    blk[i, :, :d, :] = 0.0
+    blk[i, 2, :d, :d] = 3.0 * np.eye(d)
+
+
 @pytest.mark.parametrize("d", [2, 3])
 @pytest.mark.parametrize("lower, upper", [(2, 2), (1, 2), (1, 1), (2, 1)])
-@pytest.mark.parametrize("n", [2, 3, 4, 5, 6, 8, 33, 256])
+@pytest.mark.parametrize("n", [2, 3, 4, 5, 6, 7, 8, 9, 33, 256])
 @pytest.mark.parametrize("ncol", [1, 2, 3])
-def test_block_banded_solve_matches_dense(d, lower, upper, n, ncol):
+@pytest.mark.parametrize("pinned", ["", "tail", "head"])
+def test_block_banded_solve_matches_dense(d, lower, upper, n, ncol, pinned):
     """Every specialisation (block size, number of right-hand sides) at both lower and
     upper bandwidths, down to the smallest systems, where the band's first and last
-    rows overlap."""
+    rows overlap, with either end pinned."""
     rng = np.random.default_rng(n * 10 + d + lower)
     b = d + 1
     blk = _saddle_blocks(rng, n, b, lower, upper)
+    if pinned == "tail":
+        _pin(blk, 0)
+    elif pinned == "head" and n > 1:
+        _pin(blk, n - 1)
     A = _dense(blk, n)
     rhs = rng.normal(size=(n, b, 3))
     want = np.linalg.solve(A, rhs.reshape(n * b, 3)).reshape(n, b, 3)

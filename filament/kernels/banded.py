@@ -6,21 +6,36 @@ with ``tau_j`` the tension of segment ``j`` (block 0's tension is a dummy), so
 the matrix is block pentadiagonal (bending) or block tridiagonal (no bending) with
 blocks of size ``b = d + 1``: ``blk[i, t]`` is the block at (i, i + t - 2).
 
-It is block Gaussian elimination without pivoting between blocks (the node rows
-are dominated by ``c0 I + E/(eta h^4) M``); each diagonal block is a saddle block
-(a constraint row has no tension entry of its own, so its diagonal starts at zero),
-inverted through its motion part and the Schur complement, which needs no pivoting.
-Block elimination keeps the band (no fill outside it), which a Schur complement onto
-the tensions would not: the position operator's inverse is dense.
+It is block Gaussian elimination without pivoting between blocks, from the last row
+up (the node rows are dominated by ``c0 I + E/(eta h^4) M``): each row's blocks right
+of the diagonal are eliminated with the finished rows below it, then the row is
+multiplied by the inverse of its diagonal block, which leaves ``[L2, L1, I | y]``;
+a substitution from the first row down gives ``x_i = y_i - L2 x_(i-2) - L1 x_(i-1)``.
+Each diagonal block is a saddle block (a constraint row has no tension entry of its
+own, so its diagonal starts at zero), inverted through its motion part and the Schur
+complement, which needs no pivoting.  Block elimination keeps the band (no fill
+outside it), which a Schur complement onto the tensions would not: the position
+operator's inverse is dense.
 
-The rows 3 .. n-3 of a pentadiagonal band are all alike (two blocks on either side, and
-the first row's tension column out of reach); :mod:`.banded_rows` has their arithmetic
-written out for d = 2 and 3, one row of the block row at a time, so that few values are
-live at once (the general path below updates the blocks through views of one array, so
-every store may alias every later load).  The two paths do the same operations in the
-same order, and both are compiled to fuse multiply-adds.  The step's own solve,
-:func:`coupled_solve_assembling`, runs the same elimination but builds those rows inside
-the sweep (:mod:`.motion_rows`), so they are never stored.
+Upwards is the cheaper direction in this pairing.  A motion row reaches only positions
+left of its diagonal, and a constraint row (segment i-1: x_(i-1), x_i) nothing to the
+right, so an interior row's multipliers ``L2, L1`` have no tension column and its
+constraint row is never updated; in the sweep from the first row down every multiplier
+has a tension column and every row is updated.  A pinned head is the exception: its
+block ``(x_(N-1), tau_(N-2))`` has no tension entry, and while the thread is straight
+no block of rows from the head has one either (the tension's level is set by the other
+end), so a system whose last row has no tension entry is swept from the first row down
+(normalized rows ``[I, U1, U2 | y]``, back substitution from the last row), where that
+entry comes from the elimination of the row before.
+
+The rows 3 .. n-4 of a band with the same width on either side are all alike;
+:mod:`.banded_rows` has their arithmetic written out for d = 2 and 3 and both
+directions, one row of the block row at a time, so that few values are live at once
+(the general path below updates the blocks through views of one array, so every store
+may alias every later load), and without the products of their known zeros.  The
+general rows are compiled once, with the block size known at run time only.  The
+step's own solve, :func:`coupled_solve_assembling`, runs the same elimination but
+builds those rows inside the sweep (:mod:`.motion_rows`), so they are never stored.
 
 :func:`tridiagonal_solve` (three right-hand sides) is kept for the scalar tension
 problems of the benchmarks and tests.
@@ -33,13 +48,16 @@ from numba import njit
 #: exact zero: the system is singular (some 5000 units in the last place)
 SINGULAR = 1e-12
 
-from .banded_rows import backward_rows_d2, backward_rows_d3, forward_rows_d2, forward_rows_d3
-from .motion_rows import fused_rows_d2, fused_rows_d3
+from .banded_rows import (backsubstitute_rows_d2, backsubstitute_rows_d3, downward_rows_d2,
+                          downward_rows_d3, eliminate_rows_d2, eliminate_rows_d3,
+                          substitute_rows_d2, substitute_rows_d3)
+from .motion_rows import (fused_downward_rows_d2, fused_downward_rows_d3, fused_rows_d2,
+                          fused_rows_d3)
 
-
-@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
-def _normalize_row(blk, rhs, i, n, b, ncol, upper):
-    """Replace row i by ``C^-1 [C D E | rhs]``, C the diagonal block.
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _normalize_row(blk, rhs, i, ncol, s0, s1, s2):
+    """Replace the blocks in slots ``s0, s1, s2`` of row i (-1: none) and its right-hand
+    side by ``C^-1`` times them, C the diagonal block.
 
     C is a saddle block ``[[A, g], [c, s]]`` (A the d x d motion part): its inverse
     comes from A^-1 and the Schur complement ``sigma = s - c A^-1 g``, which is
@@ -47,6 +65,7 @@ def _normalize_row(blk, rhs, i, n, b, ncol, upper):
     diagonal needs no pivoting this way).  Returns a relative measure of the smaller
     of det A and sigma (0: singular), and ``|sigma|``.
     """
+    b = blk.shape[2]
     d = b - 1
     C = blk[i, 2]
     # A^-1 (d = 2 or 3, closed form)
@@ -115,12 +134,12 @@ def _normalize_row(blk, rhs, i, n, b, ncol, upper):
         return 0.0, 0.0
     isg = 1.0 / sigma
     # Y = C^-1 X column by column: y_b = (x_b - v.x_t) / sigma, y_t = A^-1 x_t - w y_b
-    for u in range(upper):
-        t = 3 + u
-        if i + 1 + u >= n:
-            break
+    for u in range(3):
+        t = s0 if u == 0 else (s1 if u == 1 else s2)
+        if t < 0:
+            continue
         X = blk[i, t]
-        for c in range(b if (u == 0 or i == 0) else b - 1):   # E: no tension column but in row 0
+        for c in range(b):
             x0 = X[0, c]
             x1 = X[1, c]
             x2 = X[2, c] if d == 3 else 0.0
@@ -144,8 +163,58 @@ def _normalize_row(blk, rhs, i, n, b, ncol, upper):
     return min(rel, srel), abs(sigma)
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
-def _eliminate(blk, rhs, i, src, t_from, b, m, ncol, upper):
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _subtract(blk, rhs, i, t, src, pairs, ncol):
+    """Row i -= blk[i, t] x (the finished row ``src``), which zeroes block t of row i:
+    ``pairs`` maps the slots of ``src`` to the slots of row i they land on, as
+    ``(from, to)`` packed as ``10 * from + to`` (-1: none), three at most."""
+    b = blk.shape[2]
+    A = blk[i, t]
+    for r in range(b):
+        for k in range(b):
+            a = A[r, k]
+            for u in range(3):
+                p = pairs[u]
+                if p < 0:
+                    continue
+                F = blk[src, p // 10]
+                T = blk[i, p % 10]
+                for c in range(b):
+                    T[r, c] -= a * F[k, c]
+            for q in range(ncol):
+                rhs[i, r, q] -= a * rhs[src, k, q]
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _eliminate_row(blk, rhs, i, n, ncol, upper):
+    """Eliminate row i's blocks right of the diagonal with the finished rows below it:
+    row i + 2 (``[L2, L1]`` at columns i, i + 1) first, since that changes row i's
+    block to the right, then row i + 1."""
+    if upper == 2 and i + 2 < n:
+        _subtract(blk, rhs, i, 4, i + 2, (2, 13, -1), ncol)
+    if i + 1 < n:
+        _subtract(blk, rhs, i, 3, i + 1, (1, 12, -1), ncol)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _substitute_row(blk, rhs, i, ncol):
+    """x_i = y_i - L1 x_(i-1) - L2 x_(i-2)."""
+    b = blk.shape[2]
+    for u in range(2):
+        j = i - 1 - u
+        if j < 0:
+            break
+        B = blk[i, 1 - u]
+        for r in range(b):
+            for q in range(ncol):
+                acc = 0.0
+                for c in range(b):
+                    acc += B[r, c] * rhs[j, c, q]
+                rhs[i, r, q] -= acc
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _eliminate_down(blk, rhs, i, src, t_from, m, ncol, upper):
     """Row i -= blk[i, t_from] x (normalized row ``src``), which zeroes that block.
 
     The normalized row ``src`` is ``[I, U1, U2]`` at columns src, src+1, src+2; its
@@ -153,6 +222,7 @@ def _eliminate(blk, rhs, i, src, t_from, b, m, ncol, upper):
     m x m part of the eliminated block may be nonzero (m = d for the block two to
     the left: motion rows on positions; elimination never fills it).
     """
+    b = blk.shape[2]
     A = blk[i, t_from]
     for r in range(m):
         for k in range(m):
@@ -172,20 +242,24 @@ def _eliminate(blk, rhs, i, src, t_from, b, m, ncol, upper):
                 rhs[i, r, q] -= a * rhs[src, k, q]
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
-def _forward_row(blk, rhs, i, n, ncol, lower, upper, b):
-    """Eliminate row i's blocks left of the diagonal, then normalize it; returns the
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _downward_row(blk, rhs, i, n, ncol, lower, upper):
+    """The sweep from the first row down: eliminate row i's blocks left of the diagonal
+    with the normalized rows above (``[I, U1, U2]``), then normalize it; returns the
     row's relative pivot (0: singular) and the size of its Schur complement."""
+    b = blk.shape[2]
     if lower == 2 and i >= 2:
-        _eliminate(blk, rhs, i, i - 2, 0, b, b - 1, ncol, upper)
+        _eliminate_down(blk, rhs, i, i - 2, 0, b - 1, ncol, upper)
     if i >= 1:
-        _eliminate(blk, rhs, i, i - 1, 1, b, b, ncol, upper)
-    return _normalize_row(blk, rhs, i, n, b, ncol, upper)
+        _eliminate_down(blk, rhs, i, i - 1, 1, b, ncol, upper)
+    return _normalize_row(blk, rhs, i, ncol, 3 if i + 1 < n else -1,
+                          4 if (upper == 2 and i + 2 < n) else -1, -1)
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
-def _backward_row(blk, rhs, i, n, ncol, upper, b):
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _backsubstitute_row(blk, rhs, i, n, ncol, upper):
     """x_i = y_i - U1 x_(i+1) - U2 x_(i+2)."""
+    b = blk.shape[2]
     for u in range(upper):
         j = i + 1 + u
         if j >= n:
@@ -199,35 +273,112 @@ def _backward_row(blk, rhs, i, n, ncol, upper, b):
                 rhs[i, r, q] -= acc
 
 
+
 @njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
-def _solve_sized(blk, rhs, n, ncol, lower, upper, b, rows):
+def _solve_sized(blk, rhs, n, ncol, lower, upper, b, rows, alike):
     """``rows``: None, or the arguments of :func:`.motion_rows.fused_rows_d2` / ``_d3``
-    past the sweep's own, which then assemble the interior rows as they eliminate them."""
+    past the sweep's own, which then assemble the interior rows as they eliminate them.
+    ``alike``: rows 3 .. n-4 reach ``lower`` blocks to either side."""
+    d = b - 1
+    # a pinned head (its motion rows without a tension entry): the sweep from the top
+    pinned_head = n >= 2
+    for t in range(3):
+        for r in range(d):
+            if blk[n - 1, t, r, d] != 0.0:
+                pinned_head = False
+    if pinned_head:
+        return _solve_downward(blk, rhs, n, ncol, lower, upper, b, rows, alike)
     smallest = math.inf
+    # rows 3 .. n-4 of a band with the same width on either side are alike (the head's
+    # end tension and the tail's tension two blocks to the right out of reach): their
+    # arithmetic is written out
+    interior = alike and n >= 7
+    bend = lower == 2
+    first = 3
+    last = n - 4
     sig_ref = 0.0
-    # rows 3 .. n-3 of a pentadiagonal band are alike (two blocks on either side, the
-    # first row's tension column out of reach): their arithmetic is written out
-    # (one call of the general row each way, so that it is compiled once)
-    interior = upper == 2 and n >= 6
-    first = 3 if interior else n
-    last = n - 3
-    i = 0
-    while i < n:
-        if i == first:
+    i = n - 1
+    while i >= 0:
+        if interior and i == last:
             if rows is not None:
                 if b == 3:
-                    smallest = fused_rows_d2(blk, rhs, first, last, ncol, lower, smallest, *rows)
+                    smallest = fused_rows_d2(blk, rhs, first, last, ncol, bend, smallest, *rows)
                 else:
-                    smallest = fused_rows_d3(blk, rhs, first, last, ncol, lower, smallest, *rows)
+                    smallest = fused_rows_d3(blk, rhs, first, last, ncol, bend, smallest, *rows)
             elif b == 3:
-                smallest = forward_rows_d2(blk, rhs, first, last, ncol, lower, smallest)
+                smallest = eliminate_rows_d2(blk, rhs, first, last, ncol, bend, smallest)
             else:
-                smallest = forward_rows_d3(blk, rhs, first, last, ncol, lower, smallest)
+                smallest = eliminate_rows_d3(blk, rhs, first, last, ncol, bend, smallest)
+            if smallest == 0.0:
+                return 0.0
+            # the written-out rows leave out the tension column of their normalized
+            # blocks (zero) and, without bending, the block two to the left: the general
+            # rows that read them see the zeros
+            for k in range(first, first + 2):
+                for r in range(b):
+                    blk[k, 0, r, d] = 0.0
+                    blk[k, 1, r, d] = 0.0
+                    if not bend:
+                        for c in range(d):
+                            blk[k, 0, r, c] = 0.0
+            i = first - 1
+            continue
+        _eliminate_row(blk, rhs, i, n, ncol, upper)
+        p, sig = _normalize_row(blk, rhs, i, ncol, 0, 1, -1)
+        if p == 0.0:
+            return 0.0
+        # a Schur complement that is rounding against those of the rows before it: the
+        # system is singular (a straight thread whose ends fix its length leaves an exact
+        # zero there, which fused multiply-adds turn into a residue of rounding)
+        # (row 0's is the dummy tension's, 1)
+        if i > 0:
+            if sig < SINGULAR * sig_ref:
+                return 0.0
+            sig_ref = max(sig_ref, sig)
+        smallest = min(smallest, p)
+        i -= 1
+    i = 1
+    while i < n:
+        if interior and i == first:
+            if b == 3:
+                substitute_rows_d2(blk, rhs, first, last, ncol, bend)
+            else:
+                substitute_rows_d3(blk, rhs, first, last, ncol, bend)
+            i = last + 1
+            continue
+        _substitute_row(blk, rhs, i, ncol)
+        i += 1
+    return smallest
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+def _solve_downward(blk, rhs, n, ncol, lower, upper, b, rows, alike):
+    """:func:`_solve_sized` from the first row down: eliminate left of the diagonal,
+    normalize to ``[I, U1, U2 | y]``, substitute back from the last row."""
+    smallest = math.inf
+    sig_ref = 0.0
+    interior = alike and n >= 7
+    first = 3
+    last = n - 4
+    i = 0
+    while i < n:
+        if interior and i == first:
+            if rows is not None:
+                if b == 3:
+                    smallest = fused_downward_rows_d2(blk, rhs, first, last, ncol, lower,
+                                                      smallest, *rows)
+                else:
+                    smallest = fused_downward_rows_d3(blk, rhs, first, last, ncol, lower,
+                                                      smallest, *rows)
+            elif b == 3:
+                smallest = downward_rows_d2(blk, rhs, first, last, ncol, lower, smallest)
+            else:
+                smallest = downward_rows_d3(blk, rhs, first, last, ncol, lower, smallest)
             if smallest == 0.0:
                 return 0.0
             i = last + 1
             continue
-        p, sig = _forward_row(blk, rhs, i, n, ncol, lower, upper, b)
+        p, sig = _downward_row(blk, rhs, i, n, ncol, lower, upper)
         if p == 0.0:
             return 0.0
         # a Schur complement that is rounding against those of the rows before it: the
@@ -244,12 +395,12 @@ def _solve_sized(blk, rhs, n, ncol, lower, upper, b, rows):
     while i >= 0:
         if interior and i == last:
             if b == 3:
-                backward_rows_d2(blk, rhs, 1, last, ncol)
+                backsubstitute_rows_d2(blk, rhs, first, last, ncol)
             else:
-                backward_rows_d3(blk, rhs, 1, last, ncol)
-            i = 0
+                backsubstitute_rows_d3(blk, rhs, first, last, ncol)
+            i = first - 1
             continue
-        _backward_row(blk, rhs, i, n, ncol, upper, b)
+        _backsubstitute_row(blk, rhs, i, n, ncol, upper)
         i -= 1
     return smallest
 
@@ -261,38 +412,39 @@ def block_banded_solve(blk, rhs, n, ncol, lower, upper, aug):
     ``blk`` (n, 5, b, b) holds the blocks (destroyed), b = 3 or 4; ``rhs`` (n, b, 3)
     the right-hand sides, of which the first ``ncol`` (1, 2 or 3) are solved; ``lower`` /
     ``upper`` the bandwidths in blocks below and above the diagonal (1 or 2 each;
-    elimination never widens the upper band); ``aug`` is unused scratch.  Returns a
+    elimination never widens the band); ``aug`` is unused scratch.  Returns a
     relative measure of the smallest pivot met (0.0: the system is singular and
     ``rhs`` is garbage).  The sizes are passed as literals to an inlined body, so
     the compiler unrolls the block loops.
     """
-    return _solve_dispatch(blk, rhs, n, ncol, lower, upper, None)
+    return _solve_dispatch(blk, rhs, n, ncol, lower, upper, None, lower == upper)
 
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
-def _solve_dispatch(blk, rhs, n, ncol, lower, upper, rows):
+def _solve_dispatch(blk, rhs, n, ncol, lower, upper, rows, alike):
     b = blk.shape[2]
     if b == 3:
         if ncol == 1:
-            return _solve_sized(blk, rhs, n, 1, lower, upper, 3, rows)
+            return _solve_sized(blk, rhs, n, 1, lower, upper, 3, rows, alike)
         if ncol == 2:
-            return _solve_sized(blk, rhs, n, 2, lower, upper, 3, rows)
-        return _solve_sized(blk, rhs, n, 3, lower, upper, 3, rows)
+            return _solve_sized(blk, rhs, n, 2, lower, upper, 3, rows, alike)
+        return _solve_sized(blk, rhs, n, 3, lower, upper, 3, rows, alike)
     if ncol == 1:
-        return _solve_sized(blk, rhs, n, 1, lower, upper, 4, rows)
+        return _solve_sized(blk, rhs, n, 1, lower, upper, 4, rows, alike)
     if ncol == 2:
-        return _solve_sized(blk, rhs, n, 2, lower, upper, 4, rows)
-    return _solve_sized(blk, rhs, n, 3, lower, upper, 4, rows)
+        return _solve_sized(blk, rhs, n, 2, lower, upper, 4, rows, alike)
+    return _solve_sized(blk, rhs, n, 3, lower, upper, 4, rows, alike)
 
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
 def coupled_solve_assembling(blk, rhs, n, ncol, lower, rows):
-    """:func:`block_banded_solve` of the step's system (pentadiagonal above the diagonal)
-    whose interior rows 3 .. n-3 were not assembled: :func:`.motion_rows.fused_rows_d2` /
-    ``_d3`` build each just before eliminating it, from ``rows`` (the nodes' geometry and
-    coefficients; see :func:`filament.kernels.step.solve_coupled`).  Only the rows outside
-    that range need be in ``blk`` / ``rhs``."""
-    return _solve_dispatch(blk, rhs, n, ncol, lower, 2, rows)
+    """:func:`block_banded_solve` of the step's system whose interior rows 3 .. n-4 were
+    not assembled: :func:`.motion_rows.fused_rows_d2` / ``_d3`` build each just before
+    eliminating it, from ``rows`` (the nodes' geometry and coefficients; see
+    :func:`filament.kernels.step.solve_coupled`).  Only the rows outside that range need
+    be in ``blk`` / ``rhs``.  ``lower`` is 2 with bending, else 1: the interior rows'
+    bandwidth on either side (the first row reaches two blocks to the right either way)."""
+    return _solve_dispatch(blk, rhs, n, ncol, lower, 2, rows, True)
 
 
 @njit(cache=True, error_model="numpy")

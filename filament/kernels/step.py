@@ -442,11 +442,11 @@ def assemble(model, st, wk, c0, eta, iso, anis, h_op, h_c, h_t, h_h, interior=Tr
     """The rows of the coupled system into ``wk.blk`` / ``wk.rhs``: motion rows of the
     interior nodes with their blocks' inextensibility rows, the two end rows and the
     end blocks' inextensibility rows.  ``interior=False`` leaves out the rows that
-    :func:`solve_coupled` assembles as it eliminates them (3 .. N-3)."""
+    :func:`solve_coupled` assembles as it eliminates them (3 .. N-4)."""
     es = wk.ends
     Ebar = model.par[P_E] / eta
     N = st.X.shape[0]
-    skip_first, skip_last = (1, 0) if interior else (3, N - 3)
+    skip_first, skip_last = (1, 0) if interior else (3, N - 4)
     node_rows(wk.seg, wk.tang, wk.stiff, wk.wstar, model.sigma, wk.hist, wk.u3, wk.blk,
               wk.rhs, c0, Ebar, iso, anis, h_op, wk.stencil, h_c, h_t, h_h, skip_first,
               skip_last)
@@ -462,7 +462,7 @@ def assemble(model, st, wk, c0, eta, iso, anis, h_op, h_c, h_t, h_h, interior=Tr
 def solve_coupled(model, wk, code, N, c0, eta, iso, anis, h_op, h_c, h_t, h_h):
     """Solve the system in place, one right-hand-side column per peeling end besides
     the particular one; returns the smallest relative pivot (0: singular).  The rows
-    3 .. N-3 are assembled by the solve as it reaches them (:func:`assemble` with
+    3 .. N-4 are assembled by the solve as it reaches them (:func:`assemble` with
     ``interior=False`` writes the others); the arguments are :func:`assemble`'s."""
     # one skein (the usual case) solves the head's column in the tail's slot and
     # moves it back
