@@ -53,13 +53,16 @@ def test_written_out_motion_rows_are_their_generators_output():
 @pytest.mark.parametrize("dims", [2, 3])
 @pytest.mark.parametrize("bending", [False, True])
 @pytest.mark.parametrize("skein", [False, True])
-def test_solve_assembling_the_interior_rows_matches_the_assembled_solve(dims, bending, skein):
-    """The step's solve builds rows 3 .. N-4 inside the sweep from written-out
+@pytest.mark.parametrize("pinned_head", [False, True])
+def test_solve_assembling_the_interior_rows_matches_the_assembled_solve(dims, bending, skein,
+                                                                        pinned_head):
+    """The step's solve builds rows 2 .. N-4 inside the sweep from written-out
     expressions; against the same system assembled in full by the general rows
     (:func:`filament.kernels.motion.node_rows`) and solved by the general block solver (with the head's peel-speed
     column moved to slot 1 and back, as the step does), to 1e-10 relative as the block
     solver against dense LU (tests/test_banded.py).  The unsolved columns' stale entries
-    must not leak into the solved ones."""
+    must not leak into the solved ones.  A pinned head's system is swept from the tail
+    down, with rows 3 .. N-4 built in the sweep."""
     from filament.kernels.banded import block_banded_solve
 
     f = Filament(bench_scene(24, bending=bending, skein=skein, dims=dims))
@@ -67,6 +70,8 @@ def test_solve_assembling_the_interior_rows_matches_the_assembled_solve(dims, be
     m, st, wk = f.model, f.state, f._work
     N = st.X.shape[0]
     S.geometry(wk)
+    if pinned_head:
+        wk.ends[KL.E_KIND + 1] = KL.END_PINNED
     args = (150.0, 1e-3, 1.2, 0.8, 1.1e-5, 1.05e-5, 3e-4, 7e-4)
     S.assemble(m, st, wk, *args)
     blk, rhs = wk.blk.copy(), wk.rhs.copy()
@@ -79,9 +84,10 @@ def test_solve_assembling_the_interior_rows_matches_the_assembled_solve(dims, be
     wk.blk[...] = np.nan
     wk.rhs[...] = np.nan
     S.assemble(m, st, wk, *args, False)
-    assert np.isnan(wk.blk[3:N - 3]).all()      # the interior rows are left to the solve
-    assert not np.isnan(wk.blk[N - 3]).any()
-    wk.rhs[3:N - 3] = 1e300                     # stale, but finite
+    first = 3 if pinned_head else 2
+    assert np.isnan(wk.blk[first:N - 3]).all()  # the interior rows are left to the solve
+    assert not np.isnan(wk.blk[N - 3]).any() and not np.isnan(wk.blk[first - 1]).any()
+    wk.rhs[first:N - 3] = 1e300                 # stale, but finite
     assert S.solve_coupled(m, wk, st.code, N, *args) > 0.0
     cols = [0, 2] if skein else [0]
     got, want = wk.rhs[:, :, cols], rhs[:, :, cols]

@@ -7,7 +7,7 @@ the state is a real one), and prints ns per node for each next to the whole step
 (process CPU time, best of five batches, as ``bench speed``: other load on a shared
 machine inflates it less than wall time).
 The assembly's rows are also timed one by one (indented rows; they are part of
-``assemble``).  The rows of nodes 3 .. N-4 are assembled by ``solve_coupled`` as it
+``assemble``).  The rows of nodes 2 .. N-4 are assembled by ``solve_coupled`` as it
 eliminates them, so their cost is in that phase; ``assemble`` writes the others.  Each phase called from Python also pays a few us of call overhead
 (unpacking the state's and workspace's tuples), which the compiled step does not, so
 at small N the phases add up to more than the whole step; the step's own bookkeeping
@@ -85,7 +85,7 @@ def _phase_calls(f: Filament):
         "assemble": lambda: S.assemble(m, st, wk, c0, eta, iso, anis, h, h, 0.0, 0.0, False),
         "node_rows": lambda: node_rows(wk.seg, wk.tang, wk.stiff, wk.wstar, m.sigma, wk.hist,
                                        wk.u3, wk.blk, wk.rhs, c0, Ebar, iso, anis, h, wk.stencil,
-                                       h, 0.0, 0.0, 3, N - 4),
+                                       h, 0.0, 0.0, *S.interior_rows(wk.blk, N)),
         "end_row": lambda: [end_row(e, int(es[KL.E_KIND + e]), wk.seg, wk.tang, wk.hist, wk.u3,
                                     st.pin, wk.blk, wk.rhs, c0, Ebar, iso, anis, h, eta,
                                     es[KL.E_ZETA + e], es[KL.E_TCORR + e], es[KL.E_KFREE + e])

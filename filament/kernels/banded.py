@@ -28,7 +28,8 @@ end), so a system whose last row has no tension entry is swept from the first ro
 (normalized rows ``[I, U1, U2 | y]``, back substitution from the last row), where that
 entry comes from the elimination of the row before.
 
-The rows 3 .. n-4 of a band with the same width on either side are all alike;
+The rows 2 .. n-4 (3 .. n-4 from the tail down) of a band with the same width on either
+side are all alike;
 :mod:`.banded_rows` has their arithmetic written out for d = 2 and 3 and both
 directions, one row of the block row at a time, so that few values are live at once
 (the general path below updates the blocks through views of one array, so every store
@@ -53,6 +54,30 @@ from .banded_rows import (backsubstitute_rows_d2, backsubstitute_rows_d3, downwa
                           substitute_rows_d2, substitute_rows_d3)
 from .motion_rows import (fused_downward_rows_d2, fused_downward_rows_d3, fused_rows_d2,
                           fused_rows_d3)
+
+@njit(cache=True, error_model="numpy")
+def head_is_pinned(blk, n):
+    """The last row's motion rows have no tension entry (a pinned head's): such a system
+    is swept from the first row down."""
+    if n < 2:
+        return False
+    d = blk.shape[2] - 1
+    for t in range(3):
+        for r in range(d):
+            if blk[n - 1, t, r, d] != 0.0:
+                return False
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def interior_rows(blk, n):
+    """The rows ``first, last`` that the written-out sweep eliminates, in either direction
+    (empty when last < first); needs the last row assembled.  From the head up the rows
+    2 .. n-4 are alike: the head's end tension (two segments) is out of their reach, and
+    the tail's row, which reaches two blocks to the right, is not read by any of them.
+    From the tail down (a pinned head) row 2 is not: it is eliminated with that tail row."""
+    return (3 if head_is_pinned(blk, n) else 2), n - 4
+
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _normalize_row(blk, rhs, i, ncol, s0, s1, s2):
@@ -170,17 +195,20 @@ def _subtract(blk, rhs, i, t, src, pairs, ncol):
     ``(from, to)`` packed as ``10 * from + to`` (-1: none), three at most."""
     b = blk.shape[2]
     A = blk[i, t]
+    for u in range(3):
+        p = pairs[u]
+        if p < 0:
+            continue
+        F = blk[src, p // 10]
+        T = blk[i, p % 10]
+        for r in range(b):
+            for k in range(b):
+                a = A[r, k]
+                for c in range(b):
+                    T[r, c] -= a * F[k, c]
     for r in range(b):
         for k in range(b):
             a = A[r, k]
-            for u in range(3):
-                p = pairs[u]
-                if p < 0:
-                    continue
-                F = blk[src, p // 10]
-                T = blk[i, p % 10]
-                for c in range(b):
-                    T[r, c] -= a * F[k, c]
             for q in range(ncol):
                 rhs[i, r, q] -= a * rhs[src, k, q]
 
@@ -224,20 +252,24 @@ def _eliminate_down(blk, rhs, i, src, t_from, m, ncol, upper):
     """
     b = blk.shape[2]
     A = blk[i, t_from]
+    for u in range(upper):
+        t = t_from + 1 + u
+        if t > 4:
+            break
+        T = blk[i, t]
+        U = blk[src, 3 + u]
+        # U2 (u = 1) has no tension column except in row 0 (the tail's end row
+        # reaches the second segment): two blocks to the right is the tension of
+        # a segment the row's node does not touch
+        nc = b if (u == 0 or src == 0) else b - 1
+        for r in range(m):
+            for k in range(m):
+                a = A[r, k]
+                for c in range(nc):
+                    T[r, c] -= a * U[k, c]
     for r in range(m):
         for k in range(m):
             a = A[r, k]
-            for u in range(upper):
-                t = t_from + 1 + u
-                if t > 4:
-                    break
-                T = blk[i, t]
-                U = blk[src, 3 + u]
-                # U2 (u = 1) has no tension column except in row 0 (the tail's end row
-                # reaches the second segment): two blocks to the right is the tension of
-                # a segment the row's node does not touch
-                for c in range(b if (u == 0 or src == 0) else b - 1):
-                    T[r, c] -= a * U[k, c]
             for q in range(ncol):
                 rhs[i, r, q] -= a * rhs[src, k, q]
 
@@ -280,22 +312,14 @@ def _solve_sized(blk, rhs, n, ncol, lower, upper, b, rows, alike):
     past the sweep's own, which then assemble the interior rows as they eliminate them.
     ``alike``: rows 3 .. n-4 reach ``lower`` blocks to either side."""
     d = b - 1
-    # a pinned head (its motion rows without a tension entry): the sweep from the top
-    pinned_head = n >= 2
-    for t in range(3):
-        for r in range(d):
-            if blk[n - 1, t, r, d] != 0.0:
-                pinned_head = False
-    if pinned_head:
+    if head_is_pinned(blk, n):
         return _solve_downward(blk, rhs, n, ncol, lower, upper, b, rows, alike)
     smallest = math.inf
-    # rows 3 .. n-4 of a band with the same width on either side are alike (the head's
-    # end tension and the tail's tension two blocks to the right out of reach): their
-    # arithmetic is written out
-    interior = alike and n >= 7
+    # rows 2 .. n-4 of a band with the same width on either side are alike (the head's
+    # end tension out of reach): their arithmetic is written out
+    first, last = interior_rows(blk, n)
+    interior = alike and last >= first
     bend = lower == 2
-    first = 3
-    last = n - 4
     sig_ref = 0.0
     i = n - 1
     while i >= 0:
@@ -357,9 +381,8 @@ def _solve_downward(blk, rhs, n, ncol, lower, upper, b, rows, alike):
     normalize to ``[I, U1, U2 | y]``, substitute back from the last row."""
     smallest = math.inf
     sig_ref = 0.0
-    interior = alike and n >= 7
-    first = 3
-    last = n - 4
+    first, last = interior_rows(blk, n)
+    interior = alike and last >= first
     i = 0
     while i < n:
         if interior and i == first:
@@ -438,7 +461,7 @@ def _solve_dispatch(blk, rhs, n, ncol, lower, upper, rows, alike):
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
 def coupled_solve_assembling(blk, rhs, n, ncol, lower, rows):
-    """:func:`block_banded_solve` of the step's system whose interior rows 3 .. n-4 were
+    """:func:`block_banded_solve` of the step's system whose :func:`interior_rows` were
     not assembled: :func:`.motion_rows.fused_rows_d2` / ``_d3`` build each just before
     eliminating it, from ``rows`` (the nodes' geometry and coefficients; see
     :func:`filament.kernels.step.solve_coupled`).  Only the rows outside that range need

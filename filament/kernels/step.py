@@ -29,7 +29,7 @@ import math
 from numba import njit
 
 from ..laws import skein_radius, slenderness, sphere_drag, thread_drag
-from .banded import coupled_solve_assembling
+from .banded import coupled_solve_assembling, interior_rows
 from .bdf import bdf_coefficients, bdf_update
 from .derivatives import (bdf_history, directions_and_tangents, first_nonfinite,
                           segment_extremes)
@@ -442,18 +442,19 @@ def assemble(model, st, wk, c0, eta, iso, anis, h_op, h_c, h_t, h_h, interior=Tr
     """The rows of the coupled system into ``wk.blk`` / ``wk.rhs``: motion rows of the
     interior nodes with their blocks' inextensibility rows, the two end rows and the
     end blocks' inextensibility rows.  ``interior=False`` leaves out the rows that
-    :func:`solve_coupled` assembles as it eliminates them (3 .. N-4)."""
+    :func:`solve_coupled` assembles as it eliminates them (:func:`.banded.interior_rows`)."""
     es = wk.ends
     Ebar = model.par[P_E] / eta
     N = st.X.shape[0]
-    skip_first, skip_last = (1, 0) if interior else (3, N - 4)
-    node_rows(wk.seg, wk.tang, wk.stiff, wk.wstar, model.sigma, wk.hist, wk.u3, wk.blk,
-              wk.rhs, c0, Ebar, iso, anis, h_op, wk.stencil, h_c, h_t, h_h, skip_first,
-              skip_last)
+    # the end rows first: which rows the solve builds itself depends on the head's
     for e in range(2):
         end_row(e, int(es[E_KIND + e]), wk.seg, wk.tang, wk.hist, wk.u3, st.pin, wk.blk,
                 wk.rhs, c0, Ebar, iso, anis, h_op, eta, es[E_ZETA + e], es[E_TCORR + e],
                 es[E_KFREE + e])
+    skip_first, skip_last = (1, 0) if interior else interior_rows(wk.blk, N)
+    node_rows(wk.seg, wk.tang, wk.stiff, wk.wstar, model.sigma, wk.hist, wk.u3, wk.blk,
+              wk.rhs, c0, Ebar, iso, anis, h_op, wk.stencil, h_c, h_t, h_h, skip_first,
+              skip_last)
     constraint_rows(wk.seg, wk.blk, wk.rhs, h_op, h_c, h_t, h_h, 0, 0)
     constraint_rows(wk.seg, wk.blk, wk.rhs, h_op, h_c, h_t, h_h, N - 1, N - 1)
 
@@ -462,7 +463,8 @@ def assemble(model, st, wk, c0, eta, iso, anis, h_op, h_c, h_t, h_h, interior=Tr
 def solve_coupled(model, wk, code, N, c0, eta, iso, anis, h_op, h_c, h_t, h_h):
     """Solve the system in place, one right-hand-side column per peeling end besides
     the particular one; returns the smallest relative pivot (0: singular).  The rows
-    3 .. N-4 are assembled by the solve as it reaches them (:func:`assemble` with
+    of :func:`.banded.interior_rows` are assembled by the solve as it reaches them
+    (:func:`assemble` with
     ``interior=False`` writes the others); the arguments are :func:`assemble`'s."""
     # one skein (the usual case) solves the head's column in the tail's slot and
     # moves it back
