@@ -26,7 +26,8 @@ block ``(x_(N-1), tau_(N-2))`` has no tension entry, and while the thread is str
 no block of rows from the head has one either (the tension's level is set by the other
 end), so a system whose last row has no tension entry is swept from the first row down
 (normalized rows ``[I, U1, U2 | y]``, back substitution from the last row), where that
-entry comes from the elimination of the row before.
+entry comes from the elimination of the row before; so is one whose last row's tension
+entry far outweighs its constraint's (:func:`sweep_from_tail`).
 
 The rows 2 .. n-4 (3 .. n-4 from the tail down) of a band with the same width on either
 side are all alike;
@@ -34,7 +35,8 @@ side are all alike;
 directions, one row of the block row at a time, so that few values are live at once
 (the general path below updates the blocks through views of one array, so every store
 may alias every later load), and without the products of their known zeros.  The
-general rows are compiled once, with the block size known at run time only.  The
+general rows are compiled once per block size (not inlined into every specialisation of
+the solve: that multiplied its compile time by five).  The
 step's own solve, :func:`coupled_solve_assembling`, runs the same elimination but
 builds those rows inside the sweep (:mod:`.motion_rows`), so they are never stored.
 
@@ -48,6 +50,9 @@ from numba import njit
 #: a Schur complement this small against those of the rows before it is rounding of an
 #: exact zero: the system is singular (some 5000 units in the last place)
 SINGULAR = 1e-12
+#: a head row's tension coupling this many times its segment's constraint: swept from the
+#: tail (see :func:`sweep_from_tail`)
+STRONG_END = 20.0
 
 from .banded_rows import (backsubstitute_rows_d2, backsubstitute_rows_d3, downward_rows_d2,
                           downward_rows_d3, eliminate_rows_d2, eliminate_rows_d3,
@@ -56,31 +61,40 @@ from .motion_rows import (fused_downward_rows_d2, fused_downward_rows_d3, fused_
                           fused_rows_d3)
 
 @njit(cache=True, error_model="numpy")
-def head_is_pinned(blk, n):
-    """The last row's motion rows have no tension entry (a pinned head's): such a system
-    is swept from the first row down."""
-    if n < 2:
-        return False
+def sweep_from_tail(blk, n):
+    """Whether the system is eliminated from the first row down: when the last row's
+    motion rows have no tension entry (a pinned head's), or one more than
+    :data:`STRONG_END` times its constraint row's ``e/h`` (a sphere far smaller than
+    the segment's drag can balance, near depletion: its row then all but fixes the end
+    tension, a small difference of the two segment tensions, which the substitution
+    from the tail would leave to rounding; a free end's weight is 6 times, an interior
+    row's at most 2).  Reads the last row only; small systems (n < 4) always."""
+    if n < 4:
+        return True
     d = blk.shape[2] - 1
+    own = 0.0
+    for c in range(d):
+        own = max(own, abs(blk[n - 1, 2, d, c]))
+    head = 0.0
     for t in range(3):
         for r in range(d):
-            if blk[n - 1, t, r, d] != 0.0:
-                return False
-    return True
+            head = max(head, abs(blk[n - 1, t, r, d]))
+    return head == 0.0 or head > STRONG_END * own
 
 
 @njit(cache=True, error_model="numpy")
 def interior_rows(blk, n):
     """The rows ``first, last`` that the written-out sweep eliminates, in either direction
-    (empty when last < first); needs the last row assembled.  From the head up the rows
-    2 .. n-4 are alike: the head's end tension (two segments) is out of their reach, and
-    the tail's row, which reaches two blocks to the right, is not read by any of them.
-    From the tail down (a pinned head) row 2 is not: it is eliminated with that tail row."""
-    return (3 if head_is_pinned(blk, n) else 2), n - 4
+    (empty when last < first); needs the last row assembled.  From the head up the
+    rows 2 .. n-4 are alike: the head's end tension (two segments) is out of their reach,
+    and the tail's row, which reaches two blocks to the right, is not read by any of them.
+    From the tail down (:func:`sweep_from_tail`) row 2 is not: it is eliminated with that
+    tail row."""
+    return (3 if sweep_from_tail(blk, n) else 2), n - 4
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
-def _normalize_row(blk, rhs, i, ncol, s0, s1, s2):
+@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+def _normalize_row_body(blk, rhs, i, ncol, s0, s1, s2, b):
     """Replace the blocks in slots ``s0, s1, s2`` of row i (-1: none) and its right-hand
     side by ``C^-1`` times them, C the diagonal block.
 
@@ -90,7 +104,6 @@ def _normalize_row(blk, rhs, i, ncol, s0, s1, s2):
     diagonal needs no pivoting this way).  Returns a relative measure of the smaller
     of det A and sigma (0: singular), and ``|sigma|``.
     """
-    b = blk.shape[2]
     d = b - 1
     C = blk[i, 2]
     # A^-1 (d = 2 or 3, closed form)
@@ -189,11 +202,29 @@ def _normalize_row(blk, rhs, i, ncol, s0, s1, s2):
 
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
-def _subtract(blk, rhs, i, t, src, pairs, ncol):
+def _normalize_row_b3(blk, rhs, i, ncol, s0, s1, s2):
+    return _normalize_row_body(blk, rhs, i, ncol, s0, s1, s2, 3)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _normalize_row_b4(blk, rhs, i, ncol, s0, s1, s2):
+    return _normalize_row_body(blk, rhs, i, ncol, s0, s1, s2, 4)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _normalize_row(blk, rhs, i, ncol, s0, s1, s2):
+    """:func:`_normalize_row_body` for the block size of ``blk``: each size's is compiled
+    once, with its loops unrolled."""
+    if blk.shape[2] == 3:
+        return _normalize_row_b3(blk, rhs, i, ncol, s0, s1, s2)
+    return _normalize_row_b4(blk, rhs, i, ncol, s0, s1, s2)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+def _subtract_body(blk, rhs, i, t, src, pairs, ncol, b):
     """Row i -= blk[i, t] x (the finished row ``src``), which zeroes block t of row i:
     ``pairs`` maps the slots of ``src`` to the slots of row i they land on, as
     ``(from, to)`` packed as ``10 * from + to`` (-1: none), three at most."""
-    b = blk.shape[2]
     A = blk[i, t]
     for u in range(3):
         p = pairs[u]
@@ -214,6 +245,25 @@ def _subtract(blk, rhs, i, t, src, pairs, ncol):
 
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _subtract_b3(blk, rhs, i, t, src, pairs, ncol):
+    return _subtract_body(blk, rhs, i, t, src, pairs, ncol, 3)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _subtract_b4(blk, rhs, i, t, src, pairs, ncol):
+    return _subtract_body(blk, rhs, i, t, src, pairs, ncol, 4)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _subtract(blk, rhs, i, t, src, pairs, ncol):
+    """:func:`_subtract_body` for the block size of ``blk``: each size's is compiled
+    once, with its loops unrolled."""
+    if blk.shape[2] == 3:
+        return _subtract_b3(blk, rhs, i, t, src, pairs, ncol)
+    return _subtract_b4(blk, rhs, i, t, src, pairs, ncol)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _eliminate_row(blk, rhs, i, n, ncol, upper):
     """Eliminate row i's blocks right of the diagonal with the finished rows below it:
     row i + 2 (``[L2, L1]`` at columns i, i + 1) first, since that changes row i's
@@ -224,10 +274,9 @@ def _eliminate_row(blk, rhs, i, n, ncol, upper):
         _subtract(blk, rhs, i, 3, i + 1, (1, 12, -1), ncol)
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
-def _substitute_row(blk, rhs, i, ncol):
+@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+def _substitute_row_body(blk, rhs, i, ncol, b):
     """x_i = y_i - L1 x_(i-1) - L2 x_(i-2)."""
-    b = blk.shape[2]
     for u in range(2):
         j = i - 1 - u
         if j < 0:
@@ -242,7 +291,26 @@ def _substitute_row(blk, rhs, i, ncol):
 
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
-def _eliminate_down(blk, rhs, i, src, t_from, m, ncol, upper):
+def _substitute_row_b3(blk, rhs, i, ncol):
+    return _substitute_row_body(blk, rhs, i, ncol, 3)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _substitute_row_b4(blk, rhs, i, ncol):
+    return _substitute_row_body(blk, rhs, i, ncol, 4)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _substitute_row(blk, rhs, i, ncol):
+    """:func:`_substitute_row_body` for the block size of ``blk``: each size's is compiled
+    once, with its loops unrolled."""
+    if blk.shape[2] == 3:
+        return _substitute_row_b3(blk, rhs, i, ncol)
+    return _substitute_row_b4(blk, rhs, i, ncol)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+def _eliminate_down_body(blk, rhs, i, src, t_from, m, ncol, upper, b):
     """Row i -= blk[i, t_from] x (normalized row ``src``), which zeroes that block.
 
     The normalized row ``src`` is ``[I, U1, U2]`` at columns src, src+1, src+2; its
@@ -250,7 +318,6 @@ def _eliminate_down(blk, rhs, i, src, t_from, m, ncol, upper):
     m x m part of the eliminated block may be nonzero (m = d for the block two to
     the left: motion rows on positions; elimination never fills it).
     """
-    b = blk.shape[2]
     A = blk[i, t_from]
     for u in range(upper):
         t = t_from + 1 + u
@@ -275,6 +342,25 @@ def _eliminate_down(blk, rhs, i, src, t_from, m, ncol, upper):
 
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _eliminate_down_b3(blk, rhs, i, src, t_from, m, ncol, upper):
+    return _eliminate_down_body(blk, rhs, i, src, t_from, m, ncol, upper, 3)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _eliminate_down_b4(blk, rhs, i, src, t_from, m, ncol, upper):
+    return _eliminate_down_body(blk, rhs, i, src, t_from, m, ncol, upper, 4)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _eliminate_down(blk, rhs, i, src, t_from, m, ncol, upper):
+    """:func:`_eliminate_down_body` for the block size of ``blk``: each size's is compiled
+    once, with its loops unrolled."""
+    if blk.shape[2] == 3:
+        return _eliminate_down_b3(blk, rhs, i, src, t_from, m, ncol, upper)
+    return _eliminate_down_b4(blk, rhs, i, src, t_from, m, ncol, upper)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _downward_row(blk, rhs, i, n, ncol, lower, upper):
     """The sweep from the first row down: eliminate row i's blocks left of the diagonal
     with the normalized rows above (``[I, U1, U2]``), then normalize it; returns the
@@ -288,10 +374,9 @@ def _downward_row(blk, rhs, i, n, ncol, lower, upper):
                           4 if (upper == 2 and i + 2 < n) else -1, -1)
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
-def _backsubstitute_row(blk, rhs, i, n, ncol, upper):
+@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+def _backsubstitute_row_body(blk, rhs, i, n, ncol, upper, b):
     """x_i = y_i - U1 x_(i+1) - U2 x_(i+2)."""
-    b = blk.shape[2]
     for u in range(upper):
         j = i + 1 + u
         if j >= n:
@@ -305,6 +390,25 @@ def _backsubstitute_row(blk, rhs, i, n, ncol, upper):
                 rhs[i, r, q] -= acc
 
 
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _backsubstitute_row_b3(blk, rhs, i, n, ncol, upper):
+    return _backsubstitute_row_body(blk, rhs, i, n, ncol, upper, 3)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _backsubstitute_row_b4(blk, rhs, i, n, ncol, upper):
+    return _backsubstitute_row_body(blk, rhs, i, n, ncol, upper, 4)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _backsubstitute_row(blk, rhs, i, n, ncol, upper):
+    """:func:`_backsubstitute_row_body` for the block size of ``blk``: each size's is compiled
+    once, with its loops unrolled."""
+    if blk.shape[2] == 3:
+        return _backsubstitute_row_b3(blk, rhs, i, n, ncol, upper)
+    return _backsubstitute_row_b4(blk, rhs, i, n, ncol, upper)
+
+
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
 def _solve_sized(blk, rhs, n, ncol, lower, upper, b, rows, alike):
@@ -312,7 +416,7 @@ def _solve_sized(blk, rhs, n, ncol, lower, upper, b, rows, alike):
     past the sweep's own, which then assemble the interior rows as they eliminate them.
     ``alike``: rows 3 .. n-4 reach ``lower`` blocks to either side."""
     d = b - 1
-    if head_is_pinned(blk, n):
+    if sweep_from_tail(blk, n):
         return _solve_downward(blk, rhs, n, ncol, lower, upper, b, rows, alike)
     smallest = math.inf
     # rows 2 .. n-4 of a band with the same width on either side are alike (the head's
@@ -352,10 +456,9 @@ def _solve_sized(blk, rhs, n, ncol, lower, upper, b, rows, alike):
         if p == 0.0:
             return 0.0
         # a Schur complement that is rounding against those of the rows before it: the
-        # system is singular (a straight thread whose ends fix its length leaves an exact
-        # zero there, which fused multiply-adds turn into a residue of rounding)
-        # (row 0's is the dummy tension's, 1)
-        if i > 0:
+        # system is singular (row 0's is the dummy tension's, 1; the head's has the
+        # scale of its end condition, a small sphere's large mobility)
+        if 0 < i < n - 1:
             if sig < SINGULAR * sig_ref:
                 return 0.0
             sig_ref = max(sig_ref, sig)

@@ -447,6 +447,8 @@ def assemble(model, st, wk, c0, eta, iso, anis, h_op, h_c, h_t, h_h, interior=Tr
     Ebar = model.par[P_E] / eta
     N = st.X.shape[0]
     # the end rows first: which rows the solve builds itself depends on the head's
+    constraint_rows(wk.seg, wk.blk, wk.rhs, h_op, h_c, h_t, h_h, 0, 0)
+    constraint_rows(wk.seg, wk.blk, wk.rhs, h_op, h_c, h_t, h_h, N - 1, N - 1)
     for e in range(2):
         end_row(e, int(es[E_KIND + e]), wk.seg, wk.tang, wk.hist, wk.u3, st.pin, wk.blk,
                 wk.rhs, c0, Ebar, iso, anis, h_op, eta, es[E_ZETA + e], es[E_TCORR + e],
@@ -455,8 +457,6 @@ def assemble(model, st, wk, c0, eta, iso, anis, h_op, h_c, h_t, h_h, interior=Tr
     node_rows(wk.seg, wk.tang, wk.stiff, wk.wstar, model.sigma, wk.hist, wk.u3, wk.blk,
               wk.rhs, c0, Ebar, iso, anis, h_op, wk.stencil, h_c, h_t, h_h, skip_first,
               skip_last)
-    constraint_rows(wk.seg, wk.blk, wk.rhs, h_op, h_c, h_t, h_h, 0, 0)
-    constraint_rows(wk.seg, wk.blk, wk.rhs, h_op, h_c, h_t, h_h, N - 1, N - 1)
 
 
 @njit(cache=True, error_model="numpy")
