@@ -4,7 +4,7 @@ Uses tqdm when stderr is a terminal; otherwise a plain line every few seconds
 (so logs of batch jobs stay readable).  ``quiet`` turns all of it off.
 
 A run whose numba kernels are not in the on-disk cache yet first says so
-(``compiling kernels (first run, ~30 s)... done in 28 s``), because the first
+(``compiling kernels (first run, ~300 s)... done in 348 s``), because the first
 report only comes once they are compiled.  :meth:`Progress.close` with a reason
 completes the bar at the time the run stopped, so a run that ends early by design
 (all skeins depleted) does not look like one that died at 75 %.
@@ -14,8 +14,10 @@ from __future__ import annotations
 import sys
 import time
 
-# CPU time of compiling the full model's kernels: 28 s here (`filament bench startup` for a cold start)
-COMPILE_ESTIMATE_S = 30
+# wall time of compiling the full model's kernels for the README's first command: 348 s
+# on the project's 2-core machine with the other core busy (`filament bench startup` for
+# a cold start)
+COMPILE_ESTIMATE_S = 300
 
 
 def kernels_need_compiling(model: str) -> bool:
