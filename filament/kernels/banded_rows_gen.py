@@ -46,6 +46,60 @@ def stored_rhs(r: int, q: int) -> str:
     return f"rhs[i, {r}, {q}]"
 
 
+def _emit_inverse(w, ind: str, d: int) -> None:
+    """The inverse of the diagonal block ``C_rc`` through its motion part and the Schur
+    complement (``i..``, ``w.``, ``v.``, ``isg``), and the running smallest pivot; a
+    row that meets a singular block returns 0.0."""
+    if d == 2:
+        w(ind + "det = C_00 * C_11 - C_01 * C_10")
+        w(ind + "big = max(abs(C_00), abs(C_01), abs(C_10), abs(C_11))")
+        w(ind + "rel = abs(det) / (big * big) if big > 0.0 else 0.0")
+        w(ind + "if rel == 0.0 or not (rel == rel):")
+        w(ind + "    return 0.0")
+        w(ind + "idet = 1.0 / det")
+        w(ind + "i00 = C_11 * idet")
+        w(ind + "i01 = -C_01 * idet")
+        w(ind + "i10 = -C_10 * idet")
+        w(ind + "i11 = C_00 * idet")
+        w(ind + "w0 = i00 * C_02 + i01 * C_12")
+        w(ind + "w1 = i10 * C_02 + i11 * C_12")
+        w(ind + "v0 = C_20 * i00 + C_21 * i10")
+        w(ind + "v1 = C_20 * i01 + C_21 * i11")
+        w(ind + "sigma = C_22 - (C_20 * w0 + C_21 * w1)")
+        w(ind + "scale = abs(C_22) + abs(C_20 * w0) + abs(C_21 * w1)")
+    else:
+        w(ind + "c00 = C_11 * C_22 - C_12 * C_21")
+        w(ind + "c01 = C_02 * C_21 - C_01 * C_22")
+        w(ind + "c02 = C_01 * C_12 - C_02 * C_11")
+        w(ind + "det = C_00 * c00 + C_10 * c01 + C_20 * c02")
+        w(ind + "big = max(abs(C_00), abs(C_11), abs(C_22), abs(C_01), abs(C_02), abs(C_10),")
+        w(ind + "          abs(C_12), abs(C_20), abs(C_21))")
+        w(ind + "rel = abs(det) / (big * big * big) if big > 0.0 else 0.0")
+        w(ind + "if rel == 0.0 or not (rel == rel):")
+        w(ind + "    return 0.0")
+        w(ind + "idet = 1.0 / det")
+        w(ind + "i00 = c00 * idet")
+        w(ind + "i01 = c01 * idet")
+        w(ind + "i02 = c02 * idet")
+        w(ind + "i10 = (C_12 * C_20 - C_10 * C_22) * idet")
+        w(ind + "i11 = (C_00 * C_22 - C_02 * C_20) * idet")
+        w(ind + "i12 = (C_02 * C_10 - C_00 * C_12) * idet")
+        w(ind + "i20 = (C_10 * C_21 - C_11 * C_20) * idet")
+        w(ind + "i21 = (C_01 * C_20 - C_00 * C_21) * idet")
+        w(ind + "i22 = (C_00 * C_11 - C_01 * C_10) * idet")
+        for r in range(3):
+            w(ind + f"w{r} = i{r}0 * C_03 + i{r}1 * C_13 + i{r}2 * C_23")
+        for c in range(3):
+            w(ind + f"v{c} = C_30 * i0{c} + C_31 * i1{c} + C_32 * i2{c}")
+        w(ind + "sigma = C_33 - (C_30 * w0 + C_31 * w1 + C_32 * w2)")
+        w(ind + "scale = abs(C_33) + abs(C_30 * w0) + abs(C_31 * w1) + abs(C_32 * w2)")
+    w(ind + "srel = abs(sigma) / scale if scale > 0.0 else 0.0")
+    w(ind + "if srel == 0.0 or not (srel == srel):")
+    w(ind + "    return 0.0")
+    w(ind + "isg = 1.0 / sigma")
+    w(ind + "smallest = min(smallest, min(rel, srel))")
+
+
 def emit_eliminate(d: int, header: list[str], prologue: list[str] = (), entry=stored_entry,
                    rhs_entry=stored_rhs) -> list[str]:
     """The sweep over rows last .. first, from the head: ``header`` is the function's
@@ -114,54 +168,7 @@ def emit_eliminate(d: int, header: list[str], prologue: list[str] = (), entry=st
     w(ind + ", ".join(f"C_{d}{c}" for c in rows) + " = "
       + ", ".join(entry(2, d, c) for c in rows))
     # the diagonal block's inverse through its motion part and the Schur complement
-    if d == 2:
-        w(ind + "det = C_00 * C_11 - C_01 * C_10")
-        w(ind + "big = max(abs(C_00), abs(C_01), abs(C_10), abs(C_11))")
-        w(ind + "rel = abs(det) / (big * big) if big > 0.0 else 0.0")
-        w(ind + "if rel == 0.0 or not (rel == rel):")
-        w(ind + "    return 0.0")
-        w(ind + "idet = 1.0 / det")
-        w(ind + "i00 = C_11 * idet")
-        w(ind + "i01 = -C_01 * idet")
-        w(ind + "i10 = -C_10 * idet")
-        w(ind + "i11 = C_00 * idet")
-        w(ind + "w0 = i00 * C_02 + i01 * C_12")
-        w(ind + "w1 = i10 * C_02 + i11 * C_12")
-        w(ind + "v0 = C_20 * i00 + C_21 * i10")
-        w(ind + "v1 = C_20 * i01 + C_21 * i11")
-        w(ind + "sigma = C_22 - (C_20 * w0 + C_21 * w1)")
-        w(ind + "scale = abs(C_22) + abs(C_20 * w0) + abs(C_21 * w1)")
-    else:
-        w(ind + "c00 = C_11 * C_22 - C_12 * C_21")
-        w(ind + "c01 = C_02 * C_21 - C_01 * C_22")
-        w(ind + "c02 = C_01 * C_12 - C_02 * C_11")
-        w(ind + "det = C_00 * c00 + C_10 * c01 + C_20 * c02")
-        w(ind + "big = max(abs(C_00), abs(C_11), abs(C_22), abs(C_01), abs(C_02), abs(C_10),")
-        w(ind + "          abs(C_12), abs(C_20), abs(C_21))")
-        w(ind + "rel = abs(det) / (big * big * big) if big > 0.0 else 0.0")
-        w(ind + "if rel == 0.0 or not (rel == rel):")
-        w(ind + "    return 0.0")
-        w(ind + "idet = 1.0 / det")
-        w(ind + "i00 = c00 * idet")
-        w(ind + "i01 = c01 * idet")
-        w(ind + "i02 = c02 * idet")
-        w(ind + "i10 = (C_12 * C_20 - C_10 * C_22) * idet")
-        w(ind + "i11 = (C_00 * C_22 - C_02 * C_20) * idet")
-        w(ind + "i12 = (C_02 * C_10 - C_00 * C_12) * idet")
-        w(ind + "i20 = (C_10 * C_21 - C_11 * C_20) * idet")
-        w(ind + "i21 = (C_01 * C_20 - C_00 * C_21) * idet")
-        w(ind + "i22 = (C_00 * C_11 - C_01 * C_10) * idet")
-        for r in range(3):
-            w(ind + f"w{r} = i{r}0 * C_03 + i{r}1 * C_13 + i{r}2 * C_23")
-        for c in range(3):
-            w(ind + f"v{c} = C_30 * i0{c} + C_31 * i1{c} + C_32 * i2{c}")
-        w(ind + "sigma = C_33 - (C_30 * w0 + C_31 * w1 + C_32 * w2)")
-        w(ind + "scale = abs(C_33) + abs(C_30 * w0) + abs(C_31 * w1) + abs(C_32 * w2)")
-    w(ind + "srel = abs(sigma) / scale if scale > 0.0 else 0.0")
-    w(ind + "if srel == 0.0 or not (srel == srel):")
-    w(ind + "    return 0.0")
-    w(ind + "isg = 1.0 / sigma")
-    w(ind + "smallest = min(smallest, min(rel, srel))")
+    _emit_inverse(w, ind, d)
 
     def apply(ref: str, indent: str, src: list[str]):
         """The column ``ref`` (a format string of the row index) becomes C^-1 times
@@ -283,54 +290,7 @@ def emit_downward(d: int, header: list[str], prologue: list[str] = (), entry=sto
                 w(i3 + f"x = x - M_{r}{k} * rhs[i - 1, {k}, {q}]")
             w(i3 + f"rhs[i, {r}, {q}] = x")
     # the diagonal block's inverse through its motion part and the Schur complement
-    if d == 2:
-        w(ind + "det = C_00 * C_11 - C_01 * C_10")
-        w(ind + "big = max(abs(C_00), abs(C_01), abs(C_10), abs(C_11))")
-        w(ind + "rel = abs(det) / (big * big) if big > 0.0 else 0.0")
-        w(ind + "if rel == 0.0 or not (rel == rel):")
-        w(ind + "    return 0.0")
-        w(ind + "idet = 1.0 / det")
-        w(ind + "i00 = C_11 * idet")
-        w(ind + "i01 = -C_01 * idet")
-        w(ind + "i10 = -C_10 * idet")
-        w(ind + "i11 = C_00 * idet")
-        w(ind + "w0 = i00 * C_02 + i01 * C_12")
-        w(ind + "w1 = i10 * C_02 + i11 * C_12")
-        w(ind + "v0 = C_20 * i00 + C_21 * i10")
-        w(ind + "v1 = C_20 * i01 + C_21 * i11")
-        w(ind + "sigma = C_22 - (C_20 * w0 + C_21 * w1)")
-        w(ind + "scale = abs(C_22) + abs(C_20 * w0) + abs(C_21 * w1)")
-    else:
-        w(ind + "c00 = C_11 * C_22 - C_12 * C_21")
-        w(ind + "c01 = C_02 * C_21 - C_01 * C_22")
-        w(ind + "c02 = C_01 * C_12 - C_02 * C_11")
-        w(ind + "det = C_00 * c00 + C_10 * c01 + C_20 * c02")
-        w(ind + "big = max(abs(C_00), abs(C_11), abs(C_22), abs(C_01), abs(C_02), abs(C_10),")
-        w(ind + "          abs(C_12), abs(C_20), abs(C_21))")
-        w(ind + "rel = abs(det) / (big * big * big) if big > 0.0 else 0.0")
-        w(ind + "if rel == 0.0 or not (rel == rel):")
-        w(ind + "    return 0.0")
-        w(ind + "idet = 1.0 / det")
-        w(ind + "i00 = c00 * idet")
-        w(ind + "i01 = c01 * idet")
-        w(ind + "i02 = c02 * idet")
-        w(ind + "i10 = (C_12 * C_20 - C_10 * C_22) * idet")
-        w(ind + "i11 = (C_00 * C_22 - C_02 * C_20) * idet")
-        w(ind + "i12 = (C_02 * C_10 - C_00 * C_12) * idet")
-        w(ind + "i20 = (C_10 * C_21 - C_11 * C_20) * idet")
-        w(ind + "i21 = (C_01 * C_20 - C_00 * C_21) * idet")
-        w(ind + "i22 = (C_00 * C_11 - C_01 * C_10) * idet")
-        for r in range(3):
-            w(ind + f"w{r} = i{r}0 * C_03 + i{r}1 * C_13 + i{r}2 * C_23")
-        for c in range(3):
-            w(ind + f"v{c} = C_30 * i0{c} + C_31 * i1{c} + C_32 * i2{c}")
-        w(ind + "sigma = C_33 - (C_30 * w0 + C_31 * w1 + C_32 * w2)")
-        w(ind + "scale = abs(C_33) + abs(C_30 * w0) + abs(C_31 * w1) + abs(C_32 * w2)")
-    w(ind + "srel = abs(sigma) / scale if scale > 0.0 else 0.0")
-    w(ind + "if srel == 0.0 or not (srel == srel):")
-    w(ind + "    return 0.0")
-    w(ind + "isg = 1.0 / sigma")
-    w(ind + "smallest = min(smallest, min(rel, srel))")
+    _emit_inverse(w, ind, d)
 
     def apply(ref: str, indent: str, src=None):
         """The column ``ref`` (a format string of the row index) becomes C^-1 times
