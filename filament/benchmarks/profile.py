@@ -1,22 +1,28 @@
 """``filament bench profile``: where one step of the engine spends its time.
 
-The step (:func:`filament.kernels.step.step`) is a short function calling named
-phases, each a compiled function of its own.  This benchmark calls every phase
-directly, many times, on the state of the speed benchmark's scene (mid-run, so
-the state is a real one), and prints ns per node for each next to the whole step
-(process CPU time, best of five batches, as ``bench speed``: other load on a shared
-machine inflates it less than wall time).
-The assembly's rows are also timed one by one (indented rows; they are part of
-``assemble``).  The rows of nodes 2 .. N-4 are assembled by ``solve_coupled`` as it
-eliminates them, so their cost is in that phase; ``assemble`` writes the others.  Each phase called from Python also pays a few us of call overhead
-(unpacking the state's and workspace's tuples), which the compiled step does not, so
-at small N the phases add up to more than the whole step; the step's own bookkeeping
-(the BDF coefficients, the end slots, the loop's decisions) is not timed apart.
+The step (:func:`filament.kernels.step.solve_step`, then
+:func:`~filament.kernels.step.commit_step`) is a short function calling named phases.
+This benchmark times every phase in a compiled loop of its own, on the state of the
+speed benchmark's scene (mid-run, so the state is a real one), and prints ns per node
+for each next to the whole step (process CPU time, best of five batches, as ``bench
+speed``: other load on a shared machine inflates it less than wall time).
+
+The phases are compiled into their caller, in the step as in these loops, so what is
+timed is the phase's own work, with no call in between.  The assembly's rows are also
+timed one by one (indented rows; they are part of ``assemble``).  The rows of nodes
+2 .. N-4 are assembled by ``solve_coupled`` as it eliminates them, so their cost is in
+that phase; ``assemble`` writes the others.  What the phases leave of the whole step is
+the step's own bookkeeping (the BDF coefficients, the end slots, the loop's decisions,
+the stored thread) and its one call, :func:`~filament.kernels.step.solve_step`'s, which
+passes every array of the model, state and workspace (about 0.4 us); the row
+``remainder`` prints it.
 """
 from __future__ import annotations
 
 import argparse
 import time
+
+from numba import njit
 
 from ..engine import Filament
 from ..kernels import layout as KL
@@ -35,8 +41,169 @@ PHASES = ("extrapolate_with_history", "extrapolate_ends", "drag_coefficients", "
 SUBPHASES = {"assemble": ("node_rows", "end_row", "constraint_rows")}
 
 
-def _phase_calls(f: Filament):
-    """A callable per phase, with the arguments the step gives it (frozen at this state)."""
+# ---- one compiled loop per phase, with the arguments the step gives it; each returns a
+# sum of what the phase returns, so that the compiler cannot drop a call whose result
+# is unused
+@njit(cache=True)
+def _extrapolate_with_history(st, wk, idt, repeats):
+    for _ in range(repeats):
+        S.extrapolate_with_history(st, wk, False, 2.0, 1.0, idt, 2.0, 0.5)
+    return 0.0
+
+
+@njit(cache=True)
+def _extrapolate_ends(par, st, es, dt, repeats):
+    acc = 0.0
+    for _ in range(repeats):
+        h_c, h_t, h_h = S.extrapolate_ends(par, st, es, False, dt, 1.0, 2.0, 1.0, False)
+        acc += h_c
+    return acc
+
+
+@njit(cache=True)
+def _drag_coefficients(par, st, es, h, repeats):
+    acc = 0.0
+    for _ in range(repeats):
+        eta, iso, anis = S.drag_coefficients(par, st.code, es, h, st.X.shape[0])
+        acc += eta
+    return acc
+
+
+@njit(cache=True)
+def _geometry(wk, repeats):
+    for _ in range(repeats):
+        S.geometry(wk)
+    return 0.0
+
+
+@njit(cache=True)
+def _flow_at_shape(m, wk, t, repeats):
+    for _ in range(repeats):
+        S.flow_at_shape(m, wk, t)
+    return 0.0
+
+
+@njit(cache=True)
+def _frozen_coefficients(m, st, wk, iso, repeats):
+    for _ in range(repeats):
+        S.frozen_coefficients(m, st, wk, False, 2.0, 1.0, iso, False)
+    return 0.0
+
+
+@njit(cache=True)
+def _assemble(m, st, wk, c0, eta, iso, anis, h, repeats):
+    for _ in range(repeats):
+        S.assemble(m, st, wk, c0, eta, iso, anis, h, h, 0.0, 0.0, False)
+    return 0.0
+
+
+@njit(cache=True)
+def _node_rows(m, wk, c0, Ebar, iso, anis, h, first, last, repeats):
+    for _ in range(repeats):
+        node_rows(wk.seg, wk.tang, wk.stiff, wk.wstar, m.sigma, wk.hist, wk.u3, wk.blk, wk.rhs,
+                  c0, Ebar, iso, anis, h, wk.stencil, h, 0.0, 0.0, first, last)
+    return 0.0
+
+
+@njit(cache=True)
+def _end_row(st, wk, c0, Ebar, iso, anis, h, eta, repeats):
+    es = wk.ends
+    for _ in range(repeats):
+        for e in range(2):
+            end_row(e, int(es[KL.E_KIND + e]), wk.seg, wk.tang, wk.hist, wk.u3, st.pin, wk.blk,
+                    wk.rhs, c0, Ebar, iso, anis, h, eta, es[KL.E_ZETA + e], es[KL.E_TCORR + e],
+                    es[KL.E_KFREE + e])
+    return 0.0
+
+
+@njit(cache=True)
+def _constraint_rows(wk, N, h, repeats):
+    for _ in range(repeats):
+        constraint_rows(wk.seg, wk.blk, wk.rhs, h, h, 0.0, 0.0, 0, 0)
+        constraint_rows(wk.seg, wk.blk, wk.rhs, h, h, 0.0, 0.0, N - 1, N - 1)
+    return 0.0
+
+
+@njit(cache=True)
+def _solve_coupled(m, st, wk, c0, eta, iso, anis, h, blk, rhs, solve, repeats):
+    """The solve from the assembled system ``blk, rhs``, copied in first (the solve
+    destroys it); ``solve=False`` times the copy alone."""
+    N = st.X.shape[0]
+    acc = 0.0
+    for _ in range(repeats):
+        wk.blk[...] = blk
+        wk.rhs[...] = rhs
+        if solve:
+            acc += S.solve_coupled(m, wk, st.code, N, c0, eta, iso, anis, h, h, 0.0, 0.0)
+    return acc
+
+
+@njit(cache=True)
+def _peel_speeds(par, st, wk, eta, repeats):
+    acc = 0.0
+    for _ in range(repeats):
+        acc += S.peel_speeds(par, st, wk, wk.ends, eta)
+    return acc
+
+
+@njit(cache=True)
+def _combine(wk, repeats):
+    es = wk.ends
+    for _ in range(repeats):
+        S.combine(wk, es[KL.E_V], es[KL.E_V + 1])
+    return 0.0
+
+
+@njit(cache=True)
+def _segment_extremes(wk, repeats):
+    acc = 0.0
+    for _ in range(repeats):
+        smin, smax = S.segment_extremes(wk.Xnew)
+        acc += smin + smax
+    return acc
+
+
+@njit(cache=True)
+def _check_new_state(par, st, wk, eta, h, repeats):
+    acc = 0
+    for _ in range(repeats):
+        acc += S.check_new_state(par, st, wk, eta, h, 0.0)
+    return acc
+
+
+@njit(cache=True)
+def _commit(m, st, wk, eta, h, c0, saved, commit, repeats):
+    """The commit, then the state put back as it was (``saved``: copies of the arrays
+    the commit changes); ``commit=False`` times putting it back alone."""
+    X, Xp, Xpp, tau, taup, V, Vp, lrem, lremp, lrempp, sends, sendsp, code, sc, diag = saved
+    for _ in range(repeats):
+        if commit:
+            S.commit(m, st, wk, False, eta, h, KL.ST_OK, c0, 2.0, 0.5, 1.0)
+        st.X[...] = X
+        st.Xp[...] = Xp
+        st.Xpp[...] = Xpp
+        st.tau[...] = tau
+        st.taup[...] = taup
+        st.V[...] = V
+        st.Vp[...] = Vp
+        st.lrem[...] = lrem
+        st.lremp[...] = lremp
+        st.lrempp[...] = lrempp
+        st.sends[...] = sends
+        st.sendsp[...] = sendsp
+        st.code[...] = code
+        st.sc[...] = sc
+        st.diag[...] = diag
+    return 0.0
+
+
+_SAVED = ("X", "Xp", "Xpp", "tau", "taup", "V", "Vp", "lrem", "lremp", "lrempp", "sends",
+          "sendsp", "code", "sc", "diag")
+
+
+def _phase_loops(f: Filament):
+    """A callable per phase, ``loop(repeats)``, with the arguments the step gives it
+    (frozen at this state)."""
     m, st, wk = f.model, f.state, f._work
     N, d = st.X.shape
     par = m.par
@@ -48,84 +215,64 @@ def _phase_calls(f: Filament):
     iso, anis = 1.0 + 2.0 * delta, 1.0 - 2.0 * delta
     Ebar = par[KL.P_E] / eta
     c0 = 1.5 / dt
+    # a step solved but not committed leaves the workspace as the phases find it
+    S.solve_step(m, st, wk)
     S.assemble(m, st, wk, c0, eta, iso, anis, h, h, 0.0, 0.0, False)
     blk_ready, rhs_ready = wk.blk.copy(), wk.rhs.copy()
-
-    def solve():
-        wk.blk[...] = blk_ready
-        wk.rhs[...] = rhs_ready
-        S.solve_coupled(m, wk, st.code, N, c0, eta, iso, anis, h, h, 0.0, 0.0)
-
-    def copy_only():
-        wk.blk[...] = blk_ready
-        wk.rhs[...] = rhs_ready
-
-    state_copy = {k: getattr(st, k).copy() for k in KL.STATE_FIELDS}
-    diag = st.diag.copy()
-
-    def commit():
-        S.commit(m, st, wk, False, eta, h, KL.ST_OK, c0, 2.0, 0.5, 1.0)
-        for k, v in state_copy.items():
-            getattr(st, k)[...] = v
-
-    def check():
-        S.check_new_state(par, st, wk, eta, h, 0.0)
-        st.diag[...] = diag
-
+    first, last = S.interior_rows(wk.blk, N)
+    saved = tuple(getattr(st, k).copy() for k in _SAVED)
+    t = float(st.sc[KL.S_T])
     return {
-        "extrapolate_with_history": lambda: S.extrapolate_with_history(st, wk, False, 2.0, 1.0,
-                                                                       1.0 / dt, 2.0, 0.5),
-        "extrapolate_ends": lambda: S.extrapolate_ends(par, st, es, False, dt, 1.0, 2.0, 1.0,
-                                                       False),
-        "drag_coefficients": lambda: S.drag_coefficients(par, st.code, es, h, N),
-        "geometry": lambda: S.geometry(wk),
-        "flow_at_shape": lambda: S.flow_at_shape(m, wk, float(st.sc[KL.S_T])),
-        "frozen_coefficients": lambda: S.frozen_coefficients(m, st, wk, False, 2.0, 1.0, iso,
-                                                             False),
-        "assemble": lambda: S.assemble(m, st, wk, c0, eta, iso, anis, h, h, 0.0, 0.0, False),
-        "node_rows": lambda: node_rows(wk.seg, wk.tang, wk.stiff, wk.wstar, m.sigma, wk.hist,
-                                       wk.u3, wk.blk, wk.rhs, c0, Ebar, iso, anis, h, wk.stencil,
-                                       h, 0.0, 0.0, *S.interior_rows(wk.blk, N)),
-        "end_row": lambda: [end_row(e, int(es[KL.E_KIND + e]), wk.seg, wk.tang, wk.hist, wk.u3,
-                                    st.pin, wk.blk, wk.rhs, c0, Ebar, iso, anis, h, eta,
-                                    es[KL.E_ZETA + e], es[KL.E_TCORR + e], es[KL.E_KFREE + e])
-                              for e in range(2)],
-        "constraint_rows": lambda: [constraint_rows(wk.seg, wk.blk, wk.rhs, h, h, 0.0, 0.0, i, i)
-                                    for i in (0, N - 1)],
-        "solve_coupled": solve,
-        "peel_speeds": lambda: S.peel_speeds(par, st, wk, es, eta),
-        "combine": lambda: S.combine(wk, es[KL.E_V], es[KL.E_V + 1]),
-        "segment_extremes": lambda: S.segment_extremes(wk.Xnew),
-        "check_new_state": check,
-        "commit": commit,
-        "_copy": copy_only,
+        "extrapolate_with_history": lambda r: _extrapolate_with_history(st, wk, 1.0 / dt, r),
+        "extrapolate_ends": lambda r: _extrapolate_ends(par, st, es, dt, r),
+        "drag_coefficients": lambda r: _drag_coefficients(par, st, es, h, r),
+        "geometry": lambda r: _geometry(wk, r),
+        "flow_at_shape": lambda r: _flow_at_shape(m, wk, t, r),
+        "frozen_coefficients": lambda r: _frozen_coefficients(m, st, wk, iso, r),
+        "assemble": lambda r: _assemble(m, st, wk, c0, eta, iso, anis, h, r),
+        "node_rows": lambda r: _node_rows(m, wk, c0, Ebar, iso, anis, h, first, last, r),
+        "end_row": lambda r: _end_row(st, wk, c0, Ebar, iso, anis, h, eta, r),
+        "constraint_rows": lambda r: _constraint_rows(wk, N, h, r),
+        "solve_coupled": lambda r: _solve_coupled(m, st, wk, c0, eta, iso, anis, h, blk_ready,
+                                                  rhs_ready, True, r),
+        "_solve_copy": lambda r: _solve_coupled(m, st, wk, c0, eta, iso, anis, h, blk_ready,
+                                                rhs_ready, False, r),
+        "peel_speeds": lambda r: _peel_speeds(par, st, wk, eta, r),
+        "combine": lambda r: _combine(wk, r),
+        "segment_extremes": lambda r: _segment_extremes(wk, r),
+        "check_new_state": lambda r: _check_new_state(par, st, wk, eta, h, r),
+        "commit": lambda r: _commit(m, st, wk, eta, h, c0, saved, True, r),
+        "_commit_restore": lambda r: _commit(m, st, wk, eta, h, c0, saved, False, r),
     }
 
 
-def _best(fn, repeats: int) -> float:
-    fn()
-    return best_cpu_seconds(fn, repeats, 5)
+def _per_call(loop, repeats: int) -> float:
+    """CPU seconds per call of the phase: the best of five batches of ``repeats``."""
+    loop(1)
+    return best_cpu_seconds(lambda: loop(repeats), 1, 5) / repeats
 
 
 def profile(nodes: int, *, bending: bool, dims: int) -> dict:
+    """ns per node of each phase (and sub-phase), the whole step and the remainder."""
     f = Filament(bench_scene(nodes, bending=bending, skein=True, dims=dims))
     f.advance(20)
-    repeats = max(20, int(2e5 / nodes))
-    calls = _phase_calls(f)
+    repeats = max(50, int(2e6 / nodes))
+    loops = _phase_loops(f)
     names = [n for p in PHASES for n in (p,) + SUBPHASES.get(p, ())]
-    out = {name: _best(calls[name], repeats) / nodes * 1e9 for name in names}
-    out["solve_coupled"] -= _best(calls["_copy"], repeats) / nodes * 1e9
+    out = {name: _per_call(loops[name], repeats) for name in names}
+    out["solve_coupled"] -= _per_call(loops["_solve_copy"], repeats)
+    out["commit"] -= _per_call(loops["_commit_restore"], repeats)
     g = Filament(bench_scene(nodes, bending=bending, skein=True, dims=dims))
     g.advance(20)
-    t0 = time.process_time()
-    g.advance(repeats)
-    out["whole step"] = (time.process_time() - t0) / repeats / nodes * 1e9
-    return out
+    steps = max(20, int(2e5 / nodes))
+    out["whole step"] = best_cpu_seconds(lambda: g.advance(steps), 1, 5) / steps
+    out["remainder"] = out["whole step"] - sum(out[p] for p in PHASES)
+    return {k: v / nodes * 1e9 for k, v in out.items()}
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="filament bench profile", description=__doc__.splitlines()[0])
-    p.add_argument("--nodes", type=int, nargs="+", default=[1024, 4096])
+    p.add_argument("--nodes", type=int, nargs="+", default=[64, 1024, 4096])
     args = p.parse_args(argv)
     print(f"machine: {machine()}")
     print()
@@ -136,7 +283,7 @@ def main(argv=None) -> int:
             print()
             print("| phase | " + " | ".join(f"N = {n}" for n in args.nodes) + " |")
             print("|---|" + "---:|" * len(args.nodes))
-            for name in PHASES + ("whole step",):
+            for name in PHASES + ("remainder", "whole step"):
                 print(f"| {name} | " + " | ".join(f"{rows[n][name]:.1f}" for n in args.nodes) + " |")
                 for sub in SUBPHASES.get(name, ()):
                     print(f"| - {sub} | " + " | ".join(f"{rows[n][sub]:.1f}" for n in args.nodes)

@@ -191,7 +191,7 @@ def _prescribe(es, e, V, lnext):
     es[E_LNEXT + e] = lnext
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def stored_thread_update(par, st, es, V, first, dt, dt_prev, w):
     """The stored thread of each skein at t^(n+1) from its peel speed ``V``, and depletion.
 
@@ -201,8 +201,12 @@ def stored_thread_update(par, st, es, V, first, dt, dt_prev, w):
     ``es[E_TDEP]`` and ``es[E_DEPL]`` (1 depleted, 2 a never-depleting skein halved).
     Returns True when an end was prescribed (the step must then be backward Euler).
     """
-    sc = st.sc
-    code = st.code
+    return _stored_thread_update(par, st.sc, st.code, st.lrem, st.lremp, es, V, first, dt,
+                                 dt_prev, w)
+
+
+@njit(cache=True, error_model="numpy")
+def _stored_thread_update(par, sc, code, lrem, lremp, es, V, first, dt, dt_prev, w):
     idt = 1.0 / dt
     t_old = sc[S_T]
     pos_first = False
@@ -210,12 +214,12 @@ def stored_thread_update(par, st, es, V, first, dt, dt_prev, w):
         ce = code[e]
         if es[E_PRESCRIBED + e] > 0.0:
             continue
-        es[E_LNEXT + e] = st.lrem[e]
+        es[E_LNEXT + e] = lrem[e]
         if not is_skein(ce):
             continue
         pw = depletion_power(ce, par[P_M + e])
-        l_now = st.lrem[e]
-        if first and pw > 0.0 and near_depletion(ce, par[P_M + e], l_now, st.lremp[e]):
+        l_now = lrem[e]
+        if first and pw > 0.0 and near_depletion(ce, par[P_M + e], l_now, lremp[e]):
             # forward step in q = l^(1/p): dq/dt = -V q^(1-p) / p is smooth through depletion
             qn = l_now ** (1.0 / pw)
             qnew = qn - dt * V[e] * qn ** (1.0 - pw) / pw if qn > 0.0 else 0.0
@@ -228,13 +232,13 @@ def stored_thread_update(par, st, es, V, first, dt, dt_prev, w):
             _prescribe(es, e, (l_now - lnew) * idt, lnew)
             pos_first = True
             continue
-        lnew = bdf_update(l_now, st.lremp[e], -V[e], dt, first, w)
+        lnew = bdf_update(l_now, lremp[e], -V[e], dt, first, w)
         if lnew <= 0.0 or es[E_KIND + e] == END_FREE:
             if pw > 0.0:
                 # emptied within this step (a step too coarse to have seen it coming):
                 # q = l^(1/p) falls linearly in t, extrapolate it to zero
                 qn = l_now ** (1.0 / pw)
-                qp = st.lremp[e] ** (1.0 / pw) if sc[S_STEPS] >= 1.0 else qn
+                qp = lremp[e] ** (1.0 / pw) if sc[S_STEPS] >= 1.0 else qn
                 tdep = t_old + dt
                 if qp > qn:
                     tdep = t_old + dt_prev * qn / (qp - qn)
@@ -255,14 +259,18 @@ def stored_thread_update(par, st, es, V, first, dt, dt_prev, w):
     return pos_first
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def backward_euler_step(par, st):
     """Whether this step is BDF1: the first after a start or an end-condition change,
     every step of the first-order integrator, and the steps next to a depletion."""
-    first = st.sc[S_FIRST] > 0.0 or par[P_ORDER1] > 0.0
+    return _backward_euler_step(par, st.sc, st.code, st.lrem, st.lremp)
+
+
+@njit(cache=True, error_model="numpy")
+def _backward_euler_step(par, sc, code, lrem, lremp):
+    first = sc[S_FIRST] > 0.0 or par[P_ORDER1] > 0.0
     if not first:
         for e in range(2):
-            if is_skein(st.code[e]) and near_depletion(st.code[e], par[P_M + e], st.lrem[e],
-                                                       st.lremp[e]):
+            if is_skein(code[e]) and near_depletion(code[e], par[P_M + e], lrem[e], lremp[e]):
                 first = True
     return first

@@ -23,6 +23,12 @@ Bending, tension and the constraint are implicit; the flow and the coefficients
 (mobility, directions, advection speed, the tension's transverse stiffness) are
 extrapolated.  The first step after a start or an end-condition change, and the
 steps that reach a depletion, are BDF1 (backward Euler).
+
+The phases are compiled into the step (``inline="always"``), and :func:`whole_step`
+and :func:`commit_step` into their callers: a phase called as a function of its own
+takes the model, state and workspace tuples (some 60 arrays), which cost a few
+tenths of a microsecond a call, several microseconds a step at N = 64.  The step
+is one call, :func:`solve_step`, shared by every caller (it is the large one).
 """
 import math
 
@@ -75,43 +81,51 @@ SUBSTEPS = 32
 
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def extrapolate(st, wk, first, ea, eb):
     """Shape ``X* = ea X^n - eb X^(n-1)`` at t^(n+1) (BDF1: ``X^n``)."""
-    N, d = st.X.shape
-    xf = st.X.reshape(-1)
-    xpf = st.Xp.reshape(-1)
-    xsf = wk.Xs.reshape(-1)
+    _extrapolate(st.X, st.Xp, wk.Xs, first, ea, eb)
+
+
+@njit(cache=True, error_model="numpy")
+def _extrapolate(X, Xp, Xs, first, ea, eb):
+    xf = X.reshape(-1)
+    xpf = Xp.reshape(-1)
+    xsf = Xs.reshape(-1)
     if first:
-        for k in range(N * d):
+        for k in range(xf.shape[0]):
             xsf[k] = xf[k]
     else:
-        for k in range(N * d):
+        for k in range(xf.shape[0]):
             xsf[k] = ea * xf[k] - eb * xpf[k]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def extrapolate_with_history(st, wk, first, ea, eb, idt, ha, hb):
     """:func:`extrapolate` and :func:`history` in one pass over ``X^n`` and ``X^(n-1)``."""
-    N, d = st.X.shape
-    xf = st.X.reshape(-1)
-    xpf = st.Xp.reshape(-1)
-    xsf = wk.Xs.reshape(-1)
-    hf = wk.hist.reshape(-1)
+    _extrapolate_with_history(st.X, st.Xp, wk.Xs, wk.hist, first, ea, eb, idt, ha, hb)
+
+
+@njit(cache=True, error_model="numpy")
+def _extrapolate_with_history(X, Xp, Xs, hist, first, ea, eb, idt, ha, hb):
+    xf = X.reshape(-1)
+    xpf = Xp.reshape(-1)
+    xsf = Xs.reshape(-1)
+    hf = hist.reshape(-1)
     if first:
-        for k in range(N * d):
+        for k in range(xf.shape[0]):
             x = xf[k]
             xsf[k] = x
             hf[k] = bdf_history(x, xpf[k], idt, True, ha, hb)
     else:
-        for k in range(N * d):
+        for k in range(xf.shape[0]):
             x = xf[k]
             xp = xpf[k]
             xsf[k] = ea * x - eb * xp
             hf[k] = bdf_history(x, xp, idt, False, ha, hb)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def stiffness(tau, taup, first, ea, eb, iso, stiff):
     """k_j = (1+2d) max(tau*_j, 0): the tension's transverse stiffness where it pulls."""
     n = stiff.shape[0]
@@ -121,32 +135,41 @@ def stiffness(tau, taup, first, ea, eb, iso, stiff):
     stiff[n - 1] = 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def history(st, wk, idt, first, ha, hb):
-    N, d = st.X.shape
-    xf = st.X.reshape(-1)
-    xpf = st.Xp.reshape(-1)
-    hf = wk.hist.reshape(-1)
-    for k in range(N * d):
+    """The BDF history ``wk.hist`` of the positions (:func:`.derivatives.bdf_history`)."""
+    _history(st.X, st.Xp, wk.hist, idt, first, ha, hb)
+
+
+@njit(cache=True, error_model="numpy")
+def _history(X, Xp, hist, idt, first, ha, hb):
+    xf = X.reshape(-1)
+    xpf = Xp.reshape(-1)
+    hf = hist.reshape(-1)
+    for k in range(xf.shape[0]):
         hf[k] = bdf_history(xf[k], xpf[k], idt, first, ha, hb)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def flow_at_shape(model, wk, t):
     """u on the extrapolated shape at t^(n+1) (steady flows: ``tpar = [0]``), and grad u
     where a step reads it: without bending (the ill-posedness check's scale).  A planar
     thread's points in 3-D (``wk.pts3``) are written only for the spheres' own flow."""
-    N, d = wk.Xs.shape
-    par = model.par
-    if d == 2 and par[P_SKEIN_FLOW] > 0.0:
-        for i in range(N):
-            for a in range(3):
-                wk.pts3[i, a] = wk.Xs[i, a] if a < d else 0.0
-    evaluate_flow_on(model.fam, model.fpar, model.tpar, t, wk.Xs, wk.u3, wk.J3,
-                     par[P_E] == 0.0)
+    _flow_at_shape(model.par, model.fam, model.fpar, model.tpar, wk.Xs, wk.pts3, wk.u3,
+                   wk.J3, t)
 
 
 @njit(cache=True, error_model="numpy")
+def _flow_at_shape(par, fam, fpar, tpar, Xs, pts3, u3, J3, t):
+    N, d = Xs.shape
+    if d == 2 and par[P_SKEIN_FLOW] > 0.0:
+        for i in range(N):
+            for a in range(3):
+                pts3[i, a] = Xs[i, a] if a < d else 0.0
+    evaluate_flow_on(fam, fpar, tpar, t, Xs, u3, J3, par[P_E] == 0.0)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _swap_columns(rhs):
     """Exchange the tail's and the head's peel-speed columns of the right-hand side."""
     n, b, _ = rhs.shape
@@ -157,14 +180,19 @@ def _swap_columns(rhs):
             rhs[i, r, 2] = tmp
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def combine(wk, V0, V1):
-    """x and tau at t^(n+1) for the peel speeds V0 (tail) and V1 (head).
+    """x and tau at t^(n+1) for the peel speeds V0 (tail) and V1 (head), into ``wk.Xnew``
+    and ``wk.tau_new``.
 
     A column whose speed is zero is left out: it may not have been solved (an end that
     does not peel), and its entries are then whatever the rows left there."""
-    N, d = wk.Xnew.shape
-    rhs = wk.rhs
+    _combine(wk.rhs, wk.Xnew, wk.tau_new, V0, V1)
+
+
+@njit(cache=True, error_model="numpy")
+def _combine(rhs, Xnew, tau_new, V0, V1):
+    N, d = Xnew.shape
     for i in range(N):
         for a in range(d):
             x = rhs[i, a, 0]
@@ -172,27 +200,28 @@ def combine(wk, V0, V1):
                 x = x + V0 * rhs[i, a, 1]
             if V1 != 0.0:
                 x = x + V1 * rhs[i, a, 2]
-            wk.Xnew[i, a] = x
+            Xnew[i, a] = x
     for j in range(N - 1):   # tau_j is the tension slot of block j + 1
         x = rhs[j + 1, d, 0]
         if V0 != 0.0:
             x = x + V0 * rhs[j + 1, d, 1]
         if V1 != 0.0:
             x = x + V1 * rhs[j + 1, d, 2]
-        wk.tau_new[j] = x
-    wk.tau_new[N - 1] = 0.0
+        tau_new[j] = x
+    tau_new[N - 1] = 0.0
 
 
-@njit(cache=True, error_model="numpy")
-def end_tension_affine(wk, e, kind, eta, correction):
+@njit(cache=True, error_model="numpy", inline="always")
+def end_tension_affine(rhs, e, kind, eta, correction):
     """T at end e as ``A + B0 V_tail + B1 V_head`` from the three solution columns."""
-    N, d = wk.Xnew.shape
     if kind == END_FREE:
         return 0.0, 0.0, 0.0
+    N = rhs.shape[0]
+    d = rhs.shape[1] - 1
     j0 = 0 if e == 0 else N - 2
     j1 = 1 if e == 0 else N - 3
     w0, w1 = end_tension_weights()
-    r = wk.rhs
+    r = rhs
     out0 = eta * (w0 * r[j0 + 1, d, 0] + w1 * r[j1 + 1, d, 0] + correction)
     out1 = eta * (w0 * r[j0 + 1, d, 1] + w1 * r[j1 + 1, d, 1])
     out2 = eta * (w0 * r[j0 + 1, d, 2] + w1 * r[j1 + 1, d, 2])
@@ -212,7 +241,7 @@ def step(model, st, wk):
     return status
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def commit_step(model, st, wk, status):
     """Commit what :func:`solve_step` left in the workspace."""
     es = wk.ends
@@ -331,7 +360,7 @@ def solve_step(model, st, wk):
     return status
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def blowup(diag, quantity, node):
     """Record a blow-up of ``quantity`` (BAD_*) at ``node`` (-1: none) and return ST_BLOWUP."""
     if node >= 0:
@@ -340,37 +369,42 @@ def blowup(diag, quantity, node):
     return ST_BLOWUP
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def clear_ends(es):
     for k in range(N_ENDS):   # the spheres' scratch beyond is written where it is used
         es[k] = 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def extrapolate_ends(par, st, es, first, dt, w, ea, eb, vstar_given):
     """The ends at t^(n+1): peel speeds ``V*`` (unless given) and sphere radii from the
     extrapolated stored thread, into ``es``.  Returns ``(h_c, h_t, h_h)``: the new
     segment length ``h(V) = h_c + h_t V_tail + h_h V_head`` of the step's BDF applied
     to the stored thread, affine in the peel speeds."""
-    code = st.code
-    N = st.X.shape[0]
+    return _extrapolate_ends(par, st.code, st.X.shape[0], st.lrem, st.lremp, st.V, st.Vp, es,
+                             first, dt, w, ea, eb, vstar_given)
+
+
+@njit(cache=True, error_model="numpy")
+def _extrapolate_ends(par, code, N, lrem, lremp, V, Vp, es, first, dt, w, ea, eb,
+                      vstar_given):
     h_c = par[P_L0]
     h_t = 0.0
     h_h = 0.0
     for e in range(2):
         ce = code[e]
-        l_now = st.lrem[e]
+        l_now = lrem[e]
         gam = 0.0
         beta = l_now
         if is_skein(ce):
             gam = dt if first else (1.0 + w) * dt / (1.0 + 2.0 * w)
-            beta = (l_now if first else ((1.0 + w) * (1.0 + w) * l_now - w * w * st.lremp[e])
+            beta = (l_now if first else ((1.0 + w) * (1.0 + w) * l_now - w * w * lremp[e])
                     / (1.0 + 2.0 * w))
             if not vstar_given:
-                vs = st.V[e] if first else ea * st.V[e] - eb * st.Vp[e]
+                vs = V[e] if first else ea * V[e] - eb * Vp[e]
                 es[E_VSTAR + e] = max(vs, 0.0)
             lstar = l_now if first else max(extrapolate_stored(ce, par[P_M + e], l_now,
-                                                               st.lremp[e], w), 0.0)
+                                                               lremp[e], w), 0.0)
             es[E_R + e] = skein_radius(par[P_R0 + e], lstar, par[P_STORED + e])
         elif ce == END_BEAD:
             es[E_R + e] = par[P_R0 + e]
@@ -386,13 +420,13 @@ def extrapolate_ends(par, st, es, first, dt, w, ea, eb, vstar_given):
     return h_c, h_t, h_h
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def segment_length(h_c, h_t, h_h, V_tail, V_head):
     """The segment length ``h_c + h_t V_tail + h_h V_head`` at peel speeds V."""
     return h_c + h_t * V_tail + h_h * V_head
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def drag_coefficients(par, code, es, h_op, N):
     """The thread's drag ``eta`` and mobility ``(1 + 2 delta, 1 - 2 delta)`` at the
     length ``h_op (N - 1)``; each end's sphere drag and the kind of row it takes."""
@@ -410,62 +444,77 @@ def drag_coefficients(par, code, es, h_op, N):
     return eta, iso, anis
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def geometry(wk):
     """Unit segment directions and node tangents of the extrapolated shape."""
     directions_and_tangents(wk.Xs, wk.seg, wk.tang, wk.inv)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def frozen_coefficients(model, st, wk, first, ea, eb, iso, predictor):
     """The extrapolated coefficients of the rows: the tension's transverse stiffness
     (none on the very first step, which has no tension yet), the label advection
     speed at ``V*``, the end tensions' curvature corrections and the free ends'
     transverse stiffness."""
-    N = st.X.shape[0]
-    es = wk.ends
-    if predictor:
-        for j in range(N):
-            wk.stiff[j] = 0.0
-    else:
-        stiffness(st.tau, st.taup, first, ea, eb, iso, wk.stiff)
-    for i in range(N):
-        wk.wstar[i] = -es[E_VSTAR] * (1.0 - model.sigma[i]) + es[E_VSTAR + 1] * model.sigma[i]
-    for e in range(2):
-        es[E_TCORR + e] = end_tension_correction(st.tau, st.taup, first, ea, eb, e)
-        es[E_KFREE + e] = 0.0 if predictor else free_end_stiffness(st.tau, st.taup, first,
-                                                                     ea, eb, e)
+    _frozen_coefficients(model.sigma, st.tau, st.taup, wk.stiff, wk.wstar, wk.ends, first, ea,
+                         eb, iso, predictor)
 
 
 @njit(cache=True, error_model="numpy")
+def _frozen_coefficients(sigma, tau, taup, stiff, wstar, es, first, ea, eb, iso, predictor):
+    N = sigma.shape[0]
+    if predictor:
+        for j in range(N):
+            stiff[j] = 0.0
+    else:
+        stiffness(tau, taup, first, ea, eb, iso, stiff)
+    for i in range(N):
+        wstar[i] = -es[E_VSTAR] * (1.0 - sigma[i]) + es[E_VSTAR + 1] * sigma[i]
+    for e in range(2):
+        es[E_TCORR + e] = end_tension_correction(tau, taup, first, ea, eb, e)
+        es[E_KFREE + e] = 0.0 if predictor else free_end_stiffness(tau, taup, first, ea, eb, e)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def assemble(model, st, wk, c0, eta, iso, anis, h_op, h_c, h_t, h_h, interior=True):
     """The rows of the coupled system into ``wk.blk`` / ``wk.rhs``: motion rows of the
     interior nodes with their blocks' inextensibility rows, the two end rows and the
     end blocks' inextensibility rows.  ``interior=False`` leaves out the rows that
     :func:`solve_coupled` assembles as it eliminates them (:func:`.banded.interior_rows`)."""
-    es = wk.ends
-    Ebar = model.par[P_E] / eta
-    N = st.X.shape[0]
-    # the end rows first: which rows the solve builds itself depends on the head's
-    constraint_rows(wk.seg, wk.blk, wk.rhs, h_op, h_c, h_t, h_h, 0, 0)
-    constraint_rows(wk.seg, wk.blk, wk.rhs, h_op, h_c, h_t, h_h, N - 1, N - 1)
-    for e in range(2):
-        end_row(e, int(es[E_KIND + e]), wk.seg, wk.tang, wk.hist, wk.u3, st.pin, wk.blk,
-                wk.rhs, c0, Ebar, iso, anis, h_op, eta, es[E_ZETA + e], es[E_TCORR + e],
-                es[E_KFREE + e])
-    skip_first, skip_last = (1, 0) if interior else interior_rows(wk.blk, N)
-    node_rows(wk.seg, wk.tang, wk.stiff, wk.wstar, model.sigma, wk.hist, wk.u3, wk.blk,
-              wk.rhs, c0, Ebar, iso, anis, h_op, wk.stencil, h_c, h_t, h_h, skip_first,
-              skip_last)
+    _assemble(model.par, model.sigma, st.pin, wk.seg, wk.tang, wk.stiff, wk.wstar, wk.hist, wk.u3,
+              wk.blk, wk.rhs, wk.stencil, wk.ends, c0, eta, iso, anis, h_op, h_c, h_t, h_h, interior)
 
 
 @njit(cache=True, error_model="numpy")
+def _assemble(par, sigma, pin, seg, tang, stiff, wstar, hist, u3, blk, rhs, stencil, es, c0, eta,
+              iso, anis, h_op, h_c, h_t, h_h, interior):
+    Ebar = par[P_E] / eta
+    N = blk.shape[0]
+    # the end rows first: which rows the solve builds itself depends on the head's
+    constraint_rows(seg, blk, rhs, h_op, h_c, h_t, h_h, 0, 0)
+    constraint_rows(seg, blk, rhs, h_op, h_c, h_t, h_h, N - 1, N - 1)
+    for e in range(2):
+        end_row(e, int(es[E_KIND + e]), seg, tang, hist, u3, pin, blk, rhs, c0, Ebar, iso, anis,
+                h_op, eta, es[E_ZETA + e], es[E_TCORR + e], es[E_KFREE + e])
+    skip_first, skip_last = (1, 0) if interior else interior_rows(blk, N)
+    node_rows(seg, tang, stiff, wstar, sigma, hist, u3, blk, rhs, c0, Ebar, iso, anis, h_op, stencil,
+              h_c, h_t, h_h, skip_first, skip_last)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def solve_coupled(model, wk, code, N, c0, eta, iso, anis, h_op, h_c, h_t, h_h):
     """Solve the system in place, one right-hand-side column per peeling end besides
     the particular one; returns the smallest relative pivot (0: singular).  The rows
     of :func:`.banded.interior_rows` are assembled by the solve as it reaches them
     (:func:`assemble` with
     ``interior=False`` writes the others); the arguments are :func:`assemble`'s."""
+    return _solve_coupled(model.par, model.sigma, wk.seg, wk.tang, wk.stiff, wk.wstar, wk.hist,
+                          wk.u3, wk.blk, wk.rhs, code, N, c0, eta, iso, anis, h_op, h_c, h_t, h_h)
+
+
+@njit(cache=True, error_model="numpy")
+def _solve_coupled(par, sigma, seg, tang, stiff, wstar, hist, u3, blk, rhs, code, N, c0, eta, iso,
+                   anis, h_op, h_c, h_t, h_h):
     # one skein (the usual case) solves the head's column in the tail's slot and
     # moves it back
     tail_sk = is_skein(code[0])
@@ -473,19 +522,19 @@ def solve_coupled(model, wk, code, N, c0, eta, iso, anis, h_op, h_c, h_t, h_h):
     ncol = 1 + int(tail_sk) + int(head_sk)
     swap = head_sk and not tail_sk
     if swap:
-        _swap_columns(wk.rhs)
-    E = model.par[P_E]
+        _swap_columns(rhs)
+    E = par[P_E]
     ih = 1.0 / h_op
     ih2 = ih * ih
-    rows = (wk.seg, wk.tang, wk.stiff, wk.wstar, model.sigma, wk.hist, wk.u3, c0,
+    rows = (seg, tang, stiff, wstar, sigma, hist, u3, c0,
             E / eta * ih2 * ih2, iso, anis, ih, ih2, 0.5 * ih, h_c, h_t, h_h, swap)
-    smallest = coupled_solve_assembling(wk.blk, wk.rhs, N, ncol, 2 if E > 0.0 else 1, rows)
+    smallest = coupled_solve_assembling(blk, rhs, N, ncol, 2 if E > 0.0 else 1, rows)
     if swap:
-        _swap_columns(wk.rhs)
+        _swap_columns(rhs)
     return smallest
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def mark_peeling_ends(code, es):
     """``es[E_PEEL + e]``: 1 where end e follows its peel law this step."""
     for e in range(2):
@@ -493,37 +542,42 @@ def mark_peeling_ends(code, es):
                                  and es[E_PRESCRIBED + e] == 0.0) else 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def peel_speeds(par, st, wk, es, eta):
     """The peel speeds ``es[E_V]`` from the peel laws, with the end tensions affine in
     them from the solution's columns.  False when a peel root fails."""
+    return _peel_speeds(par, st.code, st.V, wk.rhs, wk.end_out, es, eta)
+
+
+@njit(cache=True, error_model="numpy")
+def _peel_speeds(par, code, Vlast, rhs, end_out, es, eta):
     Bm = es[E_B:E_B + 4].reshape((2, 2))
     for e in range(2):
-        a0, b0, b1 = end_tension_affine(wk, e, int(es[E_KIND + e]), eta, es[E_TCORR + e])
+        a0, b0, b1 = end_tension_affine(rhs, e, int(es[E_KIND + e]), eta, es[E_TCORR + e])
         es[E_A + e] = a0
         Bm[e, 0] = b0
         Bm[e, 1] = b1
         es[E_ALPHA + e] = par[P_ALPHA + e]
         es[E_MEXP + e] = par[P_M + e]
-        es[E_VEXPL + e] = explicit_peel_speed(par[P_ALPHA + e], par[P_M + e], wk.end_out[e],
-                                              st.V[e])
-    mark_peeling_ends(st.code, es)
+        es[E_VEXPL + e] = explicit_peel_speed(par[P_ALPHA + e], par[P_M + e], end_out[e],
+                                              Vlast[e])
+    mark_peeling_ends(code, es)
     n_explicit = 0.0
     for e in range(2):
         if es[E_PEEL + e] == 1.0 and not follows_linearised_law(Bm[e, e]):
             n_explicit += 1.0
     es[E_NEXPL] = n_explicit
-    return _speeds(es, es[E_PEEL:E_PEEL + 2], Bm, st.V, es[E_V:E_V + 2]) >= 0
+    return _speeds(es, es[E_PEEL:E_PEEL + 2], Bm, Vlast, es[E_V:E_V + 2]) >= 0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def coefficients_missed(h_try, h_op, passes):
     """The coefficients were frozen at a segment length this step does not reach: a step
     that releases much more thread than extrapolated, so solve again with its own."""
     return abs(h_try - h_op) > COEFFICIENT_TOL * h_op and passes < 2
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def seed_history(st, wk, V):
     """The very first step, which has no tension or peel-speed history: the tensions and
     peel speeds of a first solve become the extrapolation's history for a second."""
@@ -537,13 +591,13 @@ def seed_history(st, wk, V):
         st.Vp[e] = max(V[e], 0.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def refreeze_peel_speeds(es, V):
     es[E_VSTAR] = max(V[0], 0.0)
     es[E_VSTAR + 1] = max(V[1], 0.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def prescribed_speeds(st, es, dt):
     """A backward-Euler step that reaches a depletion: the peel speeds of the ends that
     still follow their law, and their stored thread.  False when a peel root fails."""
@@ -559,21 +613,21 @@ def prescribed_speeds(st, es, dt):
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def relative_length_error(smin, smax, h):
     """The largest relative deviation from the length h of segments whose squared
     lengths lie in [smin, smax]."""
     return max(math.sqrt(smax) / h - 1.0, 1.0 - math.sqrt(smin) / h)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def length_defect(X, h):
     """The largest relative deviation of a segment of ``X`` from the length h."""
     smin, smax = segment_extremes(X)
     return relative_length_error(smin, smax, h)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def relinearise(wk, es, first, defect):
     """The extrapolated shape was too far from the new one for the linearised constraint:
     a step much longer than the shape's own time scale, after which the two-step history
@@ -595,21 +649,25 @@ def relinearise(wk, es, first, defect):
     return first, xstar_given
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def check_new_state(par, st, wk, eta, h_new, defect):
     """The step's status: ST_DEPLETED when an end emptied, else ST_OK, unless the new
     state is not finite (ST_BLOWUP), a thread without bending is compressed beyond
     round-off (ST_ILLPOSED), or the segments are off their length by more than
     MAX_DEFECT (ST_BLOWUP).  Updates the run's tension and defect diagnostics."""
-    N, d = wk.Xnew.shape
-    diag = st.diag
-    es = wk.ends
+    return _check_new_state(par, st.diag, wk.ends, wk.Xnew, wk.tau_new, wk.u3, wk.J3, eta,
+                            h_new, defect)
+
+
+@njit(cache=True, error_model="numpy")
+def _check_new_state(par, diag, es, Xnew, tau_new, u3, J3, eta, h_new, defect):
+    N, d = Xnew.shape
     status = ST_OK
     for e in range(2):
         if es[E_DEPL + e] == 1.0:
             status = ST_DEPLETED
     V = es[E_V:E_V + 2]
-    bad = first_nonfinite(wk.Xnew)
+    bad = first_nonfinite(Xnew)
     if bad >= 0:
         return blowup(diag, BAD_POSITION, bad)
     if not (math.isfinite(V[0]) and math.isfinite(V[1])):
@@ -618,7 +676,7 @@ def check_new_state(par, st, wk, eta, h_new, defect):
     tmax = -math.inf
     tabs = 0.0
     for j in range(N - 1):
-        T = eta * wk.tau_new[j]
+        T = eta * tau_new[j]
         if not math.isfinite(T):
             return blowup(diag, BAD_TENSION, j)
         tmin = min(tmin, T)
@@ -630,14 +688,14 @@ def check_new_state(par, st, wk, eta, h_new, defect):
         umax = 0.0
         for i in range(N):
             for a in range(d):
-                umax = max(umax, abs(wk.u3[i, a]))
+                umax = max(umax, abs(u3[i, a]))
                 for b in range(d):
-                    jmax = max(jmax, abs(wk.J3[i, a, b]))
+                    jmax = max(jmax, abs(J3[i, a, b]))
         L = h_new * (N - 1)
         tphys = eta * L * (L * jmax + umax) + tabs
         if tmin < -par[P_NEGTOL] * tphys and tphys > 0.0:
             for j in range(N - 1):
-                if eta * wk.tau_new[j] == tmin:
+                if eta * tau_new[j] == tmin:
                     diag[D_BADNODE] = j
             diag[D_BADVAL] = tmin
             return ST_ILLPOSED
@@ -651,7 +709,7 @@ def check_new_state(par, st, wk, eta, h_new, defect):
     return status
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def hand_to_commit(es, first, eta, h_new, c0, ha, hb, w):
     """What :func:`commit_step` needs of the step, into the end slots."""
     es[E_FIRST] = 1.0 if first else 0.0
@@ -663,7 +721,7 @@ def hand_to_commit(es, first, eta, h_new, c0, ha, hb, w):
     es[E_W] = w
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _speeds(es, peel, Bm, Vlast, V):
     peel_i = (int(peel[0]), int(peel[1]))
     return end_speeds(peel_i, es[E_VFIX:E_VFIX + 2], es[E_A:E_A + 2], Bm,
@@ -671,64 +729,70 @@ def _speeds(es, peel, Bm, Vlast, V):
                       es[E_VEXPL:E_VEXPL + 2], V)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def commit(model, st, wk, first, eta, h_new, status, c0, ha, hb, w):
     """Move the new state in, shift the history, record events and diagnostics."""
-    par = model.par
-    N, d = st.X.shape
-    es = wk.ends
-    sc = st.sc
-    diag = st.diag
+    _commit(model.par, model.sigma, st.X, st.Xp, st.Xpp, st.tau, st.taup, st.V, st.Vp, st.lrem,
+            st.lremp, st.lrempp, st.sends, st.sendsp, st.code, st.sc, st.diag, wk.ends, wk.Xnew,
+            wk.Xdot, wk.tau_new, wk.T_out, wk.end_out, wk.wvel, first, eta, h_new, status, c0, ha,
+            hb, w)
+
+
+@njit(cache=True, error_model="numpy")
+def _commit(par, sigma, X, Xp, Xpp, tau, taup, V_state, Vp, lrem, lremp, lrempp, sends, sendsp,
+            code, sc, diag, es, Xnew, Xdot, tau_new, T_out, end_out, wvel, first, eta, h_new,
+            status, c0, ha, hb, w):
+    N, d = X.shape
     dt = par[P_DT]
     idt = 1.0 / dt
-    L_old = par[P_L0] + (par[P_STORED] - st.lrem[0]) + (par[P_STORED + 1] - st.lrem[1])
+    L_old = par[P_L0] + (par[P_STORED] - lrem[0]) + (par[P_STORED + 1] - lrem[1])
     t_old = sc[S_T]
     for e in range(2):
         V = es[E_V + e]
         v_label = -V if e == 0 else V
-        snext = bdf_update(st.sends[e], st.sendsp[e], v_label, dt, first, w)
-        st.sendsp[e] = st.sends[e]
-        st.sends[e] = snext
-        st.lrempp[e] = st.lremp[e]
-        st.lremp[e] = st.lrem[e]
-        st.lrem[e] = es[E_LNEXT + e] if is_skein(st.code[e]) else st.lrem[e]
-        st.Vp[e] = st.V[e]
-        st.V[e] = V
+        snext = bdf_update(sends[e], sendsp[e], v_label, dt, first, w)
+        sendsp[e] = sends[e]
+        sends[e] = snext
+        lrempp[e] = lremp[e]
+        lremp[e] = lrem[e]
+        lrem[e] = es[E_LNEXT + e] if is_skein(code[e]) else lrem[e]
+        Vp[e] = V_state[e]
+        V_state[e] = V
         if es[E_DEPL + e] == 1.0:
             diag[D_TDEP0 + e] = es[E_TDEP + e]
-            st.code[e] = END_FREE  # SPEC: a depleted skein's end becomes free
+            code[e] = END_FREE  # SPEC: a depleted skein's end becomes free
         elif es[E_DEPL + e] == 2.0:
             diag[D_CLAMPS] += 1.0
     if es[E_NEXPL] > 0.0:
         diag[D_EXPLICIT] += 1.0
-    xf = st.X.reshape(-1)
-    xpf = st.Xp.reshape(-1)
-    xnf = wk.Xnew.reshape(-1)
-    xdf = wk.Xdot.reshape(-1)
-    xppf = st.Xpp.reshape(-1)
+    xf = X.reshape(-1)
+    xpf = Xp.reshape(-1)
+    xnf = Xnew.reshape(-1)
+    xdf = Xdot.reshape(-1)
+    xppf = Xpp.reshape(-1)
     for k in range(N * d):
         xdf[k] = c0 * xnf[k] - bdf_history(xf[k], xpf[k], idt, first, ha, hb)
         xppf[k] = xpf[k]
         xpf[k] = xf[k]
         xf[k] = xnf[k]
     for j in range(N):
-        st.taup[j] = st.tau[j]
-        st.tau[j] = wk.tau_new[j] if j < N - 1 else 0.0
+        taup[j] = tau[j]
+        tau[j] = tau_new[j] if j < N - 1 else 0.0
     for i in range(1, N - 1):
-        wk.T_out[i] = 0.5 * eta * (st.tau[i - 1] + st.tau[i])
+        T_out[i] = 0.5 * eta * (tau[i - 1] + tau[i])
     w0, w1 = end_tension_weights()
     for e in range(2):
         i = 0 if e == 0 else N - 1
         j0 = 0 if e == 0 else N - 2
         j1 = 1 if e == 0 else N - 3
-        T_end = 0.0 if es[E_KIND + e] == END_FREE else eta * (w0 * st.tau[j0] + w1 * st.tau[j1]
+        T_end = 0.0 if es[E_KIND + e] == END_FREE else eta * (w0 * tau[j0] + w1 * tau[j1]
                                                               + es[E_TCORR + e])
-        wk.T_out[i] = T_end
-        wk.end_out[e] = T_end
-        wk.end_out[2 + e] = es[E_V + e]
+        T_out[i] = T_end
+        end_out[e] = T_end
+        end_out[2 + e] = es[E_V + e]
     for i in range(N):
-        wk.wvel[i] = -es[E_V] * (1.0 - model.sigma[i]) + es[E_V + 1] * model.sigma[i]
-    L_new = par[P_L0] + (par[P_STORED] - st.lrem[0]) + (par[P_STORED + 1] - st.lrem[1])
+        wvel[i] = -es[E_V] * (1.0 - sigma[i]) + es[E_V + 1] * sigma[i]
+    L_new = par[P_L0] + (par[P_STORED] - lrem[0]) + (par[P_STORED + 1] - lrem[1])
     half = 0.5 * par[P_LMAX]
     if L_old < half <= L_new and not math.isfinite(diag[D_T50]):
         diag[D_T50] = t_old + dt * (half - L_old) / (L_new - L_old)
@@ -748,11 +812,16 @@ def nears_depletion(par, st, scale):
     """A skein within SUB_TRIGGER steps of its depletion, from the last two stored
     lengths (in the depletion's own variable ``q = l^(1/p)``); ``scale``: how many of the
     last step make a step of the rule (SUBSTEPS while sub-stepping)."""
+    return _nears_depletion(par, st.code, st.lrem, st.lremp, scale)
+
+
+@njit(cache=True, error_model="numpy")
+def _nears_depletion(par, code, lrem, lremp, scale):
     for e in range(2):
-        pw = depletion_power(st.code[e], par[P_M + e])
-        if pw > 0.0 and st.lrem[e] > 0.0:
-            qn = st.lrem[e] ** (1.0 / pw)
-            qp = st.lremp[e] ** (1.0 / pw)
+        pw = depletion_power(code[e], par[P_M + e])
+        if pw > 0.0 and lrem[e] > 0.0:
+            qn = lrem[e] ** (1.0 / pw)
+            qp = lremp[e] ** (1.0 / pw)
             if qp > qn and qn <= SUB_TRIGGER * scale * (qp - qn):
                 return True
     return False
@@ -761,13 +830,18 @@ def nears_depletion(par, st, scale):
 @njit(cache=True, error_model="numpy")
 def skein_left_to_deplete(par, st):
     """Some skein still holds thread and will run out (its depletion has a power)."""
+    return _skein_left_to_deplete(par, st.code, st.lrem)
+
+
+@njit(cache=True, error_model="numpy")
+def _skein_left_to_deplete(par, code, lrem):
     for e in range(2):
-        if depletion_power(st.code[e], par[P_M + e]) > 0.0 and st.lrem[e] > 0.0:
+        if depletion_power(code[e], par[P_M + e]) > 0.0 and lrem[e] > 0.0:
             return True
     return False
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def whole_step(model, st, wk):
     """One step of the run's grid, t -> t + dt; returns a status code (ST_*).
 
@@ -776,34 +850,37 @@ def whole_step(model, st, wk):
     millisecond once the sphere is small, which a fixed dt does not resolve); the
     state still lands on the grid t = n dt, so outputs and checkpoints are unchanged.
     ST_DEPLETED: a skein ran out within this step.
+
+    Compiled into its callers, with :func:`commit_step`: a call passes every array of
+    the model, state and workspace (some 60), which costs about 0.4 us a call; one
+    call a step, :func:`solve_step`'s, is left.
     """
     par = model.par
     sc = st.sc
     dt = par[P_DT]
     sub = sc[S_SUB] > 0.0 or (sc[S_STEPS] >= 2.0 and nears_depletion(par, st, 1.0))
-    if not sub:
-        # solve_step and commit_step called here rather than through step: one call
-        # level less, whose arguments (every array of the model, state and workspace)
-        # cost about half a microsecond a step
+    if sub:
+        if sc[S_SUB] == 0.0:
+            sc[S_FIRST] = 1.0  # entering: the history's spacing changes
+        sc[S_SUB] = 1.0
+        par[P_DT] = dt / SUBSTEPS
+    t0 = sc[S_T]
+    n0 = sc[S_STEPS]
+    depleted = False
+    status = ST_OK
+    for j in range(SUBSTEPS if sub else 1):
         status = solve_step(model, st, wk)
         if status == ST_OK or status == ST_DEPLETED:
             commit_step(model, st, wk, status)
-        return status
-    if sc[S_SUB] == 0.0:
-        sc[S_FIRST] = 1.0  # entering: the history's spacing changes
-    sc[S_SUB] = 1.0
-    t0 = sc[S_T]
-    n0 = sc[S_STEPS]
-    par[P_DT] = dt / SUBSTEPS
-    depleted = False
-    for j in range(SUBSTEPS):
-        s = step(model, st, wk)
-        if s == ST_DEPLETED:
+        if status == ST_DEPLETED:
             depleted = True
-        elif s != ST_OK:
-            par[P_DT] = dt
-            sc[S_STEPS] = n0   # the last whole step; S_T is the last good sub-step
-            return s
+        elif status != ST_OK:
+            if sub:
+                par[P_DT] = dt
+                sc[S_STEPS] = n0   # the last whole step; S_T is the last good sub-step
+            return status
+    if not sub:
+        return status
     par[P_DT] = dt
     sc[S_T] = t0 + dt
     sc[S_STEPS] = n0 + 1.0
