@@ -4,23 +4,25 @@ The step (:func:`filament.kernels.step.solve_step`, then
 :func:`~filament.kernels.step.commit_step`) is a short function calling named phases.
 This benchmark times every phase in a compiled loop of its own, on the state of the
 speed benchmark's scene (mid-run, so the state is a real one), and prints ns per node
-for each next to the whole step (process CPU time, best of five batches, as ``bench
-speed``: other load on a shared machine inflates it less than wall time).
+for each next to the whole step (process CPU time, best of five batches; the host's
+load comes in bursts, so every case is profiled ``--rounds`` times, one round after
+the other, and each entry is its best).
 
 The phases are compiled into their caller, in the step as in these loops, so what is
 timed is the phase's own work, with no call in between.  The assembly's rows are also
 timed one by one (indented rows; they are part of ``assemble``).  The rows of nodes
 2 .. N-4 are assembled by ``solve_coupled`` as it eliminates them, so their cost is in
-that phase; ``assemble`` writes the others.  What the phases leave of the whole step is
-the step's own bookkeeping (the BDF coefficients, the end slots, the loop's decisions,
-the stored thread) and its one call, :func:`~filament.kernels.step.solve_step`'s, which
-passes every array of the model, state and workspace (about 0.4 us); the row
-``remainder`` prints it.
+that phase; ``assemble`` writes the others (the solve's loop writes them again before
+each solve, and the assembly's time is taken off).  The row ``remainder`` is what the
+phases leave of the whole step: its bookkeeping (the BDF coefficients, the end slots,
+the loop's decisions, the stored thread), its one call (``solve_step``'s), and what a
+phase loses to the others' data in the caches, which a loop of one phase does not see
+(a few ns per node at N = 1024; it can come out negative by as much where a loop of
+one phase runs slower than the same phase in the step).
 """
 from __future__ import annotations
 
 import argparse
-import time
 
 from numba import njit
 
@@ -125,16 +127,14 @@ def _constraint_rows(wk, N, h, repeats):
 
 
 @njit(cache=True)
-def _solve_coupled(m, st, wk, c0, eta, iso, anis, h, blk, rhs, solve, repeats):
-    """The solve from the assembled system ``blk, rhs``, copied in first (the solve
-    destroys it); ``solve=False`` times the copy alone."""
+def _solve_coupled(m, st, wk, c0, eta, iso, anis, h, repeats):
+    """The solve, after the rows it does not build itself are written again (it
+    overwrites them): the assembly's own time is taken off by the caller."""
     N = st.X.shape[0]
     acc = 0.0
     for _ in range(repeats):
-        wk.blk[...] = blk
-        wk.rhs[...] = rhs
-        if solve:
-            acc += S.solve_coupled(m, wk, st.code, N, c0, eta, iso, anis, h, h, 0.0, 0.0)
+        S.assemble(m, st, wk, c0, eta, iso, anis, h, h, 0.0, 0.0, False)
+        acc += S.solve_coupled(m, wk, st.code, N, c0, eta, iso, anis, h, h, 0.0, 0.0)
     return acc
 
 
@@ -172,33 +172,12 @@ def _check_new_state(par, st, wk, eta, h, repeats):
 
 
 @njit(cache=True)
-def _commit(m, st, wk, eta, h, c0, saved, commit, repeats):
-    """The commit, then the state put back as it was (``saved``: copies of the arrays
-    the commit changes); ``commit=False`` times putting it back alone."""
-    X, Xp, Xpp, tau, taup, V, Vp, lrem, lremp, lrempp, sends, sendsp, code, sc, diag = saved
+def _commit(m, st, wk, eta, h, c0, repeats):
+    """The commit, again and again: each moves the same new shape in, so the state stays
+    finite (it is not the run's any more: the commit is timed last)."""
     for _ in range(repeats):
-        if commit:
-            S.commit(m, st, wk, False, eta, h, KL.ST_OK, c0, 2.0, 0.5, 1.0)
-        st.X[...] = X
-        st.Xp[...] = Xp
-        st.Xpp[...] = Xpp
-        st.tau[...] = tau
-        st.taup[...] = taup
-        st.V[...] = V
-        st.Vp[...] = Vp
-        st.lrem[...] = lrem
-        st.lremp[...] = lremp
-        st.lrempp[...] = lrempp
-        st.sends[...] = sends
-        st.sendsp[...] = sendsp
-        st.code[...] = code
-        st.sc[...] = sc
-        st.diag[...] = diag
+        S.commit(m, st, wk, False, eta, h, KL.ST_OK, c0, 2.0, 0.5, 1.0)
     return 0.0
-
-
-_SAVED = ("X", "Xp", "Xpp", "tau", "taup", "V", "Vp", "lrem", "lremp", "lrempp", "sends",
-          "sendsp", "code", "sc", "diag")
 
 
 def _phase_loops(f: Filament):
@@ -218,9 +197,7 @@ def _phase_loops(f: Filament):
     # a step solved but not committed leaves the workspace as the phases find it
     S.solve_step(m, st, wk)
     S.assemble(m, st, wk, c0, eta, iso, anis, h, h, 0.0, 0.0, False)
-    blk_ready, rhs_ready = wk.blk.copy(), wk.rhs.copy()
     first, last = S.interior_rows(wk.blk, N)
-    saved = tuple(getattr(st, k).copy() for k in _SAVED)
     t = float(st.sc[KL.S_T])
     return {
         "extrapolate_with_history": lambda r: _extrapolate_with_history(st, wk, 1.0 / dt, r),
@@ -233,16 +210,12 @@ def _phase_loops(f: Filament):
         "node_rows": lambda r: _node_rows(m, wk, c0, Ebar, iso, anis, h, first, last, r),
         "end_row": lambda r: _end_row(st, wk, c0, Ebar, iso, anis, h, eta, r),
         "constraint_rows": lambda r: _constraint_rows(wk, N, h, r),
-        "solve_coupled": lambda r: _solve_coupled(m, st, wk, c0, eta, iso, anis, h, blk_ready,
-                                                  rhs_ready, True, r),
-        "_solve_copy": lambda r: _solve_coupled(m, st, wk, c0, eta, iso, anis, h, blk_ready,
-                                                rhs_ready, False, r),
+        "solve_coupled": lambda r: _solve_coupled(m, st, wk, c0, eta, iso, anis, h, r),
         "peel_speeds": lambda r: _peel_speeds(par, st, wk, eta, r),
         "combine": lambda r: _combine(wk, r),
         "segment_extremes": lambda r: _segment_extremes(wk, r),
         "check_new_state": lambda r: _check_new_state(par, st, wk, eta, h, r),
-        "commit": lambda r: _commit(m, st, wk, eta, h, c0, saved, True, r),
-        "_commit_restore": lambda r: _commit(m, st, wk, eta, h, c0, saved, False, r),
+        "commit": lambda r: _commit(m, st, wk, eta, h, c0, r),
     }
 
 
@@ -260,8 +233,7 @@ def profile(nodes: int, *, bending: bool, dims: int) -> dict:
     loops = _phase_loops(f)
     names = [n for p in PHASES for n in (p,) + SUBPHASES.get(p, ())]
     out = {name: _per_call(loops[name], repeats) for name in names}
-    out["solve_coupled"] -= _per_call(loops["_solve_copy"], repeats)
-    out["commit"] -= _per_call(loops["_commit_restore"], repeats)
+    out["solve_coupled"] -= out["assemble"]
     g = Filament(bench_scene(nodes, bending=bending, skein=True, dims=dims))
     g.advance(20)
     steps = max(20, int(2e5 / nodes))
@@ -273,20 +245,31 @@ def profile(nodes: int, *, bending: bool, dims: int) -> dict:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="filament bench profile", description=__doc__.splitlines()[0])
     p.add_argument("--nodes", type=int, nargs="+", default=[64, 1024, 4096])
+    p.add_argument("--rounds", type=int, default=3,
+                   help="profile every case this many times and print each entry's best")
     args = p.parse_args(argv)
-    print(f"machine: {machine()}")
+    print(f"machine: {machine()}; each entry the best of {args.rounds} rounds")
     print()
-    for dims in (2, 3):
-        for bending in (False, True):
-            rows = {n: profile(n, bending=bending, dims=dims) for n in args.nodes}
-            print(f"**{dims}-D, {'with' if bending else 'without'} bending, a free skein** (ns per node per step)")
-            print()
-            print("| phase | " + " | ".join(f"N = {n}" for n in args.nodes) + " |")
-            print("|---|" + "---:|" * len(args.nodes))
-            for name in PHASES + ("remainder", "whole step"):
-                print(f"| {name} | " + " | ".join(f"{rows[n][name]:.1f}" for n in args.nodes) + " |")
-                for sub in SUBPHASES.get(name, ()):
-                    print(f"| - {sub} | " + " | ".join(f"{rows[n][sub]:.1f}" for n in args.nodes)
-                          + " |")
-            print()
+    cases = [(dims, bending) for dims in (2, 3) for bending in (False, True)]
+    rows = {case: {n: [] for n in args.nodes} for case in cases}
+    for _ in range(args.rounds):   # the rounds one after the other, every case in each
+        for dims, bending in cases:
+            for n in args.nodes:
+                rows[(dims, bending)][n].append(profile(n, bending=bending, dims=dims))
+    for dims, bending in cases:
+        best = {}
+        for n, runs in rows[(dims, bending)].items():
+            b = {k: min(r[k] for r in runs) for k in runs[0]}
+            b["remainder"] = b["whole step"] - sum(b[p] for p in PHASES)
+            best[n] = b
+        print(f"**{dims}-D, {'with' if bending else 'without'} bending, a free skein** (ns per node per step)")
+        print()
+        print("| phase | " + " | ".join(f"N = {n}" for n in args.nodes) + " |")
+        print("|---|" + "---:|" * len(args.nodes))
+        for name in PHASES + ("remainder", "whole step"):
+            print(f"| {name} | " + " | ".join(f"{best[n][name]:.1f}" for n in args.nodes) + " |")
+            for sub in SUBPHASES.get(name, ()):
+                print(f"| - {sub} | " + " | ".join(f"{best[n][sub]:.1f}" for n in args.nodes)
+                      + " |")
+        print()
     return 0
