@@ -10,9 +10,9 @@ The engine assembles these once per run and hands them to every compiled call:
 
 numba compiles named tuples of arrays into plain structs: attribute access costs
 nothing at run time, and a kernel takes four arguments instead of forty.  Handing the
-tuples to a function that is not compiled into its caller is not free (a few tenths of
-a microsecond, the arrays' reference counts), so the step's phases are inlined
-(:mod:`filament.kernels.step`).
+tuples to a function with branches is not free (0.1-0.4 us a call, inlined or not: the
+arrays' reference counts), so the step's phases are thin wrappers over functions on
+arrays (:mod:`filament.kernels.step`).
 """
 from collections import namedtuple
 

@@ -24,10 +24,11 @@ Bending, tension and the constraint are implicit; the flow and the coefficients
 extrapolated.  The first step after a start or an end-condition change, and the
 steps that reach a depletion, are BDF1 (backward Euler).
 
-The phases are compiled into the step (``inline="always"``), and :func:`whole_step`
-and :func:`commit_step` into their callers: a phase called as a function of its own
-takes the model, state and workspace tuples (some 60 arrays), which cost a few
-tenths of a microsecond a call, several microseconds a step at N = 64.  The step
+Each phase takes the model, state and workspace tuples and is a thin wrapper, compiled
+into the step (``inline="always"``), over a function on the arrays it uses: a function
+with branches that takes the tuples costs 0.1-0.4 us a call (the reference counts of
+some 60 arrays), inlined or not, which made several microseconds a step at N = 64.
+:func:`whole_step` and :func:`commit_step` are compiled into their callers; the step
 is one call, :func:`solve_step`, shared by every caller (it is the large one).
 """
 import math
@@ -851,9 +852,9 @@ def whole_step(model, st, wk):
     state still lands on the grid t = n dt, so outputs and checkpoints are unchanged.
     ST_DEPLETED: a skein ran out within this step.
 
-    Compiled into its callers, with :func:`commit_step`: a call passes every array of
-    the model, state and workspace (some 60), which costs about 0.4 us a call; one
-    call a step, :func:`solve_step`'s, is left.
+    Compiled into its callers, with :func:`commit_step`: a call that hands over the
+    model, state and workspace (some 60 arrays) costs 0.1-0.4 us; one call a step,
+    :func:`solve_step`'s, is left.
     """
     par = model.par
     sc = st.sc
