@@ -58,9 +58,10 @@ def test_solve_assembling_the_interior_rows_matches_the_assembled_solve(dims, be
                                                                         pinned_head):
     """The step's solve builds rows 2 .. N-4 inside the sweep from written-out
     expressions; against the same system assembled in full by the general rows
-    (:func:`filament.kernels.motion.node_rows`) and solved by the general block solver (with the head's peel-speed
-    column moved to slot 1 and back, as the step does), to 1e-10 relative as the block
-    solver against dense LU (tests/test_banded.py).  The unsolved columns' stale entries
+    (:func:`filament.kernels.motion.node_rows`) and solved by the general block solver
+    (with the head's peel-speed column moved to slot 1, where the step solves it and
+    leaves it), to 1e-10 relative as the block solver against dense LU
+    (tests/test_banded.py).  The unsolved columns' stale entries
     must not leak into the solved ones.  A pinned head's system is swept from the tail
     down, with rows 3 .. N-4 built in the sweep."""
     from filament.kernels.banded import block_banded_solve
@@ -90,5 +91,6 @@ def test_solve_assembling_the_interior_rows_matches_the_assembled_solve(dims, be
     wk.rhs[first:N - 3] = 1e300                 # stale, but finite
     assert S.solve_coupled(m, wk, st.code, N, *args) > 0.0
     cols = [0, 2] if skein else [0]
-    got, want = wk.rhs[:, :, cols], rhs[:, :, cols]
+    got_cols = [0, S.peel_columns(st.code)[1]] if skein else [0]
+    got, want = wk.rhs[:, :, got_cols], rhs[:, :, cols]
     assert np.abs(got - want).max() <= 1e-10 * np.abs(want).max()

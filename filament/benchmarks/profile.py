@@ -147,10 +147,10 @@ def _peel_speeds(par, st, wk, eta, repeats):
 
 
 @njit(cache=True)
-def _combine(wk, repeats):
+def _combine(st, wk, repeats):
     es = wk.ends
     for _ in range(repeats):
-        S.combine(wk, es[KL.E_V], es[KL.E_V + 1])
+        S.combine(wk, st.code, es[KL.E_V], es[KL.E_V + 1])
     return 0.0
 
 
@@ -212,7 +212,7 @@ def _phase_loops(f: Filament):
         "constraint_rows": lambda r: _constraint_rows(wk, N, h, r),
         "solve_coupled": lambda r: _solve_coupled(m, st, wk, c0, eta, iso, anis, h, r),
         "peel_speeds": lambda r: _peel_speeds(par, st, wk, eta, r),
-        "combine": lambda r: _combine(wk, r),
+        "combine": lambda r: _combine(st, wk, r),
         "segment_extremes": lambda r: _segment_extremes(wk, r),
         "check_new_state": lambda r: _check_new_state(par, st, wk, eta, h, r),
         "commit": lambda r: _commit(m, st, wk, eta, h, c0, r),

@@ -171,10 +171,13 @@ def _flow_at_shape(par, fam, fpar, tpar, Xs, pts3, u3, J3, t):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _swap_columns(rhs):
-    """Exchange the tail's and the head's peel-speed columns of the right-hand side."""
+def _swap_columns(rhs, skip_first, skip_last):
+    """Exchange the tail's and the head's peel-speed columns of the right-hand side, in
+    the rows outside ``skip_first .. skip_last``."""
     n, b, _ = rhs.shape
     for i in range(n):
+        if skip_first <= i <= skip_last:
+            continue
         for r in range(b):
             tmp = rhs[i, r, 1]
             rhs[i, r, 1] = rhs[i, r, 2]
@@ -182,39 +185,49 @@ def _swap_columns(rhs):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def combine(wk, V0, V1):
+def peel_columns(code):
+    """The right-hand-side columns that hold the tail's and the head's peel-speed parts
+    of the solution: (1, 2), or (2, 1) where the head alone peels (:func:`solve_coupled`
+    solves its column in slot 1, and leaves it there)."""
+    return (2, 1) if is_skein(code[1]) and not is_skein(code[0]) else (1, 2)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def combine(wk, code, V0, V1):
     """x and tau at t^(n+1) for the peel speeds V0 (tail) and V1 (head), into ``wk.Xnew``
     and ``wk.tau_new``.
 
     A column whose speed is zero is left out: it may not have been solved (an end that
     does not peel), and its entries are then whatever the rows left there."""
-    _combine(wk.rhs, wk.Xnew, wk.tau_new, V0, V1)
+    tail, head = peel_columns(code)
+    _combine(wk.rhs, wk.Xnew, wk.tau_new, tail, head, V0, V1)
 
 
 @njit(cache=True, error_model="numpy")
-def _combine(rhs, Xnew, tau_new, V0, V1):
+def _combine(rhs, Xnew, tau_new, tail, head, V0, V1):
     N, d = Xnew.shape
     for i in range(N):
         for a in range(d):
             x = rhs[i, a, 0]
             if V0 != 0.0:
-                x = x + V0 * rhs[i, a, 1]
+                x = x + V0 * rhs[i, a, tail]
             if V1 != 0.0:
-                x = x + V1 * rhs[i, a, 2]
+                x = x + V1 * rhs[i, a, head]
             Xnew[i, a] = x
     for j in range(N - 1):   # tau_j is the tension slot of block j + 1
         x = rhs[j + 1, d, 0]
         if V0 != 0.0:
-            x = x + V0 * rhs[j + 1, d, 1]
+            x = x + V0 * rhs[j + 1, d, tail]
         if V1 != 0.0:
-            x = x + V1 * rhs[j + 1, d, 2]
+            x = x + V1 * rhs[j + 1, d, head]
         tau_new[j] = x
     tau_new[N - 1] = 0.0
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def end_tension_affine(rhs, e, kind, eta, correction):
-    """T at end e as ``A + B0 V_tail + B1 V_head`` from the three solution columns."""
+def end_tension_affine(rhs, e, kind, eta, correction, tail, head):
+    """T at end e as ``A + B0 V_tail + B1 V_head`` from the solution's columns 0, ``tail``
+    and ``head`` (:func:`peel_columns`)."""
     if kind == END_FREE:
         return 0.0, 0.0, 0.0
     N = rhs.shape[0]
@@ -224,8 +237,8 @@ def end_tension_affine(rhs, e, kind, eta, correction):
     w0, w1 = end_tension_weights()
     r = rhs
     out0 = eta * (w0 * r[j0 + 1, d, 0] + w1 * r[j1 + 1, d, 0] + correction)
-    out1 = eta * (w0 * r[j0 + 1, d, 1] + w1 * r[j1 + 1, d, 1])
-    out2 = eta * (w0 * r[j0 + 1, d, 2] + w1 * r[j1 + 1, d, 2])
+    out1 = eta * (w0 * r[j0 + 1, d, tail] + w1 * r[j1 + 1, d, tail])
+    out2 = eta * (w0 * r[j0 + 1, d, head] + w1 * r[j1 + 1, d, head])
     return out0, out1, out2
 
 
@@ -337,7 +350,7 @@ def solve_step(model, st, wk):
                 return blowup(st.diag, BAD_PEEL, -1)
         # ---- 5. the new shape, and whether to linearise again about it
         h_new = segment_length(h_c, h_t, h_h, V[0], V[1])
-        combine(wk, V[0], V[1])
+        combine(wk, st.code, V[0], V[1])
         seg_min, seg_max = segment_extremes(wk.Xnew)
         defect = relative_length_error(seg_min, seg_max, h_new)
         if (defect > RELINEARISE_DEFECT and geometry_passes < MAX_GEOMETRY_PASSES
@@ -507,8 +520,9 @@ def solve_coupled(model, wk, code, N, c0, eta, iso, anis, h_op, h_c, h_t, h_h):
     """Solve the system in place, one right-hand-side column per peeling end besides
     the particular one; returns the smallest relative pivot (0: singular).  The rows
     of :func:`.banded.interior_rows` are assembled by the solve as it reaches them
-    (:func:`assemble` with
-    ``interior=False`` writes the others); the arguments are :func:`assemble`'s."""
+    (:func:`assemble` with ``interior=False`` writes the others); the arguments are
+    :func:`assemble`'s.  Where the head alone peels its column is solved, and left, in
+    slot 1 (:func:`peel_columns`)."""
     return _solve_coupled(model.par, model.sigma, wk.seg, wk.tang, wk.stiff, wk.wstar, wk.hist,
                           wk.u3, wk.blk, wk.rhs, code, N, c0, eta, iso, anis, h_op, h_c, h_t, h_h)
 
@@ -516,23 +530,21 @@ def solve_coupled(model, wk, code, N, c0, eta, iso, anis, h_op, h_c, h_t, h_h):
 @njit(cache=True, error_model="numpy")
 def _solve_coupled(par, sigma, seg, tang, stiff, wstar, hist, u3, blk, rhs, code, N, c0, eta, iso,
                    anis, h_op, h_c, h_t, h_h):
-    # one skein (the usual case) solves the head's column in the tail's slot and
-    # moves it back
+    # one skein (the usual case) solves the head's column in the tail's slot, and
+    # leaves it there; the rows built in the sweep take it there themselves
     tail_sk = is_skein(code[0])
     head_sk = is_skein(code[1])
     ncol = 1 + int(tail_sk) + int(head_sk)
     swap = head_sk and not tail_sk
     if swap:
-        _swap_columns(rhs)
+        first, last = interior_rows(blk, N)
+        _swap_columns(rhs, first, last)
     E = par[P_E]
     ih = 1.0 / h_op
     ih2 = ih * ih
     rows = (seg, tang, stiff, wstar, sigma, hist, u3, c0,
             E / eta * ih2 * ih2, iso, anis, ih, ih2, 0.5 * ih, h_c, h_t, h_h, swap)
-    smallest = coupled_solve_assembling(blk, rhs, N, ncol, 2 if E > 0.0 else 1, rows)
-    if swap:
-        _swap_columns(rhs)
-    return smallest
+    return coupled_solve_assembling(blk, rhs, N, ncol, 2 if E > 0.0 else 1, rows)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -553,8 +565,10 @@ def peel_speeds(par, st, wk, es, eta):
 @njit(cache=True, error_model="numpy")
 def _peel_speeds(par, code, Vlast, rhs, end_out, es, eta):
     Bm = es[E_B:E_B + 4].reshape((2, 2))
+    tail, head = peel_columns(code)
     for e in range(2):
-        a0, b0, b1 = end_tension_affine(rhs, e, int(es[E_KIND + e]), eta, es[E_TCORR + e])
+        a0, b0, b1 = end_tension_affine(rhs, e, int(es[E_KIND + e]), eta, es[E_TCORR + e],
+                                        tail, head)
         es[E_A + e] = a0
         Bm[e, 0] = b0
         Bm[e, 1] = b1
@@ -583,7 +597,7 @@ def seed_history(st, wk, V):
     """The very first step, which has no tension or peel-speed history: the tensions and
     peel speeds of a first solve become the extrapolation's history for a second."""
     N = st.X.shape[0]
-    combine(wk, V[0], V[1])
+    combine(wk, st.code, V[0], V[1])
     for j in range(N):
         st.tau[j] = wk.tau_new[j]
         st.taup[j] = wk.tau_new[j]
