@@ -4,7 +4,7 @@ Positions on the N nodes and tensions on the N-1 segments are solved together at
 t^(n+1), in one banded linear system per step (linearly implicit BDF2, "SBDF2"):
 
 1. the point of linearisation: the shape, the segment tensions, the peel speeds and
-   the stored thread extrapolated to t^(n+1) (:func:`extrapolate`,
+   the stored thread extrapolated to t^(n+1) (:func:`extrapolate_with_history`,
    :func:`extrapolate_ends`), the drag there (:func:`drag_coefficients`);
 2. the geometry of the extrapolated shape (segment directions, node tangents), the
    flow there, the BDF history, the frozen coefficients (:func:`geometry`,
@@ -83,27 +83,9 @@ SUBSTEPS = 32
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def extrapolate(st, wk, first, ea, eb):
-    """Shape ``X* = ea X^n - eb X^(n-1)`` at t^(n+1) (BDF1: ``X^n``)."""
-    _extrapolate(st.X, st.Xp, wk.Xs, first, ea, eb)
-
-
-@njit(cache=True, error_model="numpy")
-def _extrapolate(X, Xp, Xs, first, ea, eb):
-    xf = X.reshape(-1)
-    xpf = Xp.reshape(-1)
-    xsf = Xs.reshape(-1)
-    if first:
-        for k in range(xf.shape[0]):
-            xsf[k] = xf[k]
-    else:
-        for k in range(xf.shape[0]):
-            xsf[k] = ea * xf[k] - eb * xpf[k]
-
-
-@njit(cache=True, error_model="numpy", inline="always")
 def extrapolate_with_history(st, wk, first, ea, eb, idt, ha, hb):
-    """:func:`extrapolate` and :func:`history` in one pass over ``X^n`` and ``X^(n-1)``."""
+    """The shape ``X* = ea X^n - eb X^(n-1)`` at t^(n+1) (BDF1: ``X^n``) and
+    :func:`history`, in one pass over ``X^n`` and ``X^(n-1)``."""
     _extrapolate_with_history(st.X, st.Xp, wk.Xs, wk.hist, first, ea, eb, idt, ha, hb)
 
 
@@ -532,10 +514,8 @@ def _solve_coupled(par, sigma, seg, tang, stiff, wstar, hist, u3, blk, rhs, code
                    anis, h_op, h_c, h_t, h_h):
     # one skein (the usual case) solves the head's column in the tail's slot, and
     # leaves it there; the rows built in the sweep take it there themselves
-    tail_sk = is_skein(code[0])
-    head_sk = is_skein(code[1])
-    ncol = 1 + int(tail_sk) + int(head_sk)
-    swap = head_sk and not tail_sk
+    ncol = 1 + int(is_skein(code[0])) + int(is_skein(code[1]))
+    swap = peel_columns(code)[1] == 1
     if swap:
         first, last = interior_rows(blk, N)
         _swap_columns(rhs, first, last)
