@@ -88,7 +88,7 @@ def _description(path: Path) -> str:
 
 
 def main(args) -> int:
-    from .scene import SceneError
+    from .errors import SceneError
 
     root = bundled_root()
     if args.action == "list":

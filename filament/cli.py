@@ -18,16 +18,16 @@ import sys
 
 COMMANDS = {
     "run": ("filament.runner", "run a scene (reduced or full filament model)"),
-    "compare": ("filament.compare", "run the reduced and the full model on an aligned scene"),
-    "sweep": ("filament.sweep", "sweep scene parameters, in processes or on Dask"),
-    "ensemble": ("filament.ensemble", "many members with drawn inputs: t50 distributions, in "
+    "compare": ("filament.studies.compare", "run the reduced and the full model on an aligned scene"),
+    "sweep": ("filament.studies.sweep", "sweep scene parameters, in processes or on Dask"),
+    "ensemble": ("filament.studies.ensemble", "many members with drawn inputs: t50 distributions, in "
                  "processes or on Dask"),
     "bench": ("filament.bench", "benchmarks: speed, profile, accuracy, convergence, reduced, frames, startup, stability"),
     "render": ("filament.output.render", "render a run directory to PNG/GIF/MP4 (pyvista)"),
-    "figures": ("filament.figures", "regenerate the figures and tables in docs/"),
+    "figures": ("filament.studies.figures", "regenerate the figures and tables in docs/"),
     "convert": ("filament.convert", "convert the frames of a finished run to XDMF + HDF5 or to .vtu"),
     "scenes": ("filament.bundled", "list, locate or copy the bundled scenes and the ParaView script"),
-    "research": ("filament.research", "curved threads: t50 versus initial angle or force ratio, "
+    "research": ("filament.studies.research", "curved threads: t50 versus initial angle or force ratio, "
                  "full model against the aligned reduced model"),
 }
 
@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
         print(_usage())
         return EXIT_OK if argv else EXIT_BAD_INPUT
     if argv[0] == "--version":
-        from . import __version__
+        from .version import __version__
         print(__version__)
         return EXIT_OK
     name = argv[0]

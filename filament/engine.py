@@ -118,12 +118,8 @@ def resample_points(points: np.ndarray, nodes: int, length: float) -> np.ndarray
 
 
 def check_scene(scene: Scene) -> None:
-    """Refusals specific to the full model, before any file is written."""
-    if scene.threads:
-        from .multi import check_scene as check_threads
-
-        check_threads(scene)
-        return
+    """Refusals specific to the full model for a scene of one thread, before any file is
+    written (a scene of several: :func:`filament.simulation.check_scene`)."""
     if scene.thread.shape == "points" and len(scene.thread.points) < 2:
         raise SceneError("thread.points", "needs at least 2 points")
     n = scene.numerics.nodes
@@ -644,17 +640,14 @@ def history_columns(fil: Filament) -> list[str]:
 
 
 def simulate(scene: Scene, run_dir, progress) -> dict:
-    """Run the full model to the scene's stop condition; write history, frames, checkpoints.
+    """Run the full model on a scene of one thread (a scene of several:
+    :func:`filament.simulation.simulate`) to the scene's stop condition; write history, frames, checkpoints.
 
     A failed write (disk full, ...) raises RunIOError with the simulated time and the
     summary values known then (the runner reports it and writes an io_error summary).
     """
     from .output.records import RunIOError
 
-    if scene.threads:
-        from .multi import simulate as simulate_threads
-
-        return simulate_threads(scene, run_dir, progress)
     fil = Filament(scene)
     try:
         return _simulate(fil, scene, run_dir, progress)
@@ -688,7 +681,7 @@ def _simulate(fil: "Filament", scene: Scene, run_dir, progress) -> dict:
     history = HistoryWriter(run_dir.path / "history.csv", history_columns(fil), resume_at=resume_t)
     frames = None
     if frame_steps:
-        from .output.vtk import open_frame_series
+        from .output.series import open_frame_series
 
         frames = open_frame_series(run_dir.path, scene.output.format, resume_at=resume_t, fsync=False)
         if scene.output.flow and resume_t is None:

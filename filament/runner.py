@@ -37,7 +37,7 @@ def provenance(command: list[str] | None = None) -> dict:
     """Versions, command line and start time, for summary.json."""
     import numpy
 
-    from . import __version__
+    from .version import __version__
 
     try:
         import numba
@@ -113,7 +113,7 @@ def _run(scene: Scene, run_dir: RunDirectory, resume: bool, quiet: bool, info: d
     if scene.model == "reduced":
         from .reduced import check_scene, simulate
     else:
-        from .engine import check_scene, simulate
+        from .simulation import check_scene, simulate
     check_scene(scene)  # model-specific refusals happen before any file is written
     if resume:
         _check_resume(run_dir, scene)

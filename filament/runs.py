@@ -128,7 +128,7 @@ def read_frame_arrays(run_path: str | Path, index: int) -> dict:
     if fmt == "vtp":
         entry = _vtp_entries(run_path)[index]
         if "vtm" in entry:
-            from .output.frames import read_vtm
+            from .output.vtk import read_vtm
 
             return {"t": entry["t"], "threads": {name: _thread_parts(parts)
                                                  for name, parts in read_vtm(entry["vtm"])}}

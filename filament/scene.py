@@ -68,6 +68,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .errors import SceneError
 from .laws import peel_coefficient_np, sphere_drag_np, stored_length_np, thread_drag_scale_np
 
 __all__ = [
@@ -86,17 +87,6 @@ FLOW_KINDS = ("uniform", "extension", "shear", "linear", "profile", "suction", "
 END_KINDS = ("free", "pinned", "skein", "bead")
 SHAPES = ("straight", "arc", "points", "file")
 INTEGRATORS = ("bdf2", "bdf1")
-
-
-class SceneError(ValueError):
-    """A scene value is missing, of the wrong type, out of range or inconsistent."""
-
-    def __init__(self, field_name: str, problem: str):
-        # the CLI prints this as one line on stderr: fold any newline from a wrapped
-        # library message (TOML decoder, numpy) into a space
-        self.field = field_name
-        self.problem = " ".join(str(problem).split())
-        super().__init__(f"{field_name} {self.problem}")
 
 
 # --------------------------------------------------------------------------- the field table

@@ -16,7 +16,7 @@ from scipy.integrate import solve_ivp
 
 from filament.engine import Filament
 from filament.scene import load_scene, parse_scene, with_settings
-from filament.research import run_full
+from filament.studies.research import run_full
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 CURVED = ROOT / "scenarios" / "curved"

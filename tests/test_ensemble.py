@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from filament.cli import main
-from filament.ensemble import draw_members, parse_ensemble, run_ensemble
+from filament.studies.ensemble import draw_members, parse_ensemble, run_ensemble
 from filament.output.records import MARKER
 from filament.scene import load_scene, with_settings
 

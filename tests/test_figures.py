@@ -49,7 +49,7 @@ def test_accuracy_figure_titles_are_not_clipped():
 
 
 def test_research_shape_figure_has_one_quantity_per_axis(tmp_path):
-    from filament.research import draw_shape_figure
+    from filament.studies.research import draw_shape_figure
     from filament.scene import load_scene
 
     scene = load_scene(REPO / "scenarios" / "curved" / "pinned_skein_angle.toml")

@@ -105,7 +105,7 @@ def test_research_hydrodynamics_runs_skein_flow_and_refuses_the_rest(tmp_path, c
 def test_full_model_p_min_matches_the_reduced_case_a():
     """P_min (t50 <= 0.4 s) of case A by the full model's bisection (bracket to 2 %) against
     the reduced model's exact bisection (docs/reduced.md: 0.641 at m = 1/2): within 3 %."""
-    from filament.hydro_study import p_min_full
+    from filament.studies.hydro_study import p_min_full
     from filament.reduced.cases import paper_case
     from filament.reduced.grid import p_min
 

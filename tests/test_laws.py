@@ -1,4 +1,4 @@
-"""The physical laws have one home (filament/laws.py) and the layers import downwards only.
+"""The physical laws have one home (filament/laws.py); tests/test_layers.py checks the imports.
 
 The compiled laws (for the kernels) and their uncompiled ``_np`` twins (for the scene and
 the reduced models, on floats or arrays) are the same source, so they agree to the last
@@ -8,18 +8,13 @@ values (SPEC section 2) pin the formulas themselves.
 """
 from __future__ import annotations
 
-import ast
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from filament import laws
 
-PACKAGE = Path(laws.__file__).resolve().parent
-#: modules above the kernels: the kernels and the laws must not import them
-UPPER = ("scene", "reduced", "engine", "output", "runner", "cli", "flows", "grid", "benchmarks")
 
 rng = np.random.default_rng(3)
 N = 200
@@ -70,31 +65,3 @@ def test_paper_values():
     alpha = laws.peel_coefficient(10.0, 0.5, laws.sphere_drag(1e-3, 50e-6), 1.0)
     assert alpha == pytest.approx(6 * math.pi * 1e-3 * 50e-6 / 10.0, rel=1e-14)
     assert laws.thread_drag(1e-3, 0.25) == pytest.approx(2 * math.pi * 1e-3, rel=1e-14)
-
-
-def _imports(path: Path) -> set[str]:
-    """Names of the filament modules ``path`` imports, resolved to ``filament.<...>``."""
-    package = ["filament"] + list(path.relative_to(PACKAGE).parent.parts)
-    found = set()
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.ImportFrom):
-            base = package[:len(package) - node.level + 1] if node.level else []
-            mod = ".".join(base + ([node.module] if node.module else []))
-            found.add(mod)
-            found.update(f"{mod}.{a.name}" for a in node.names)
-        elif isinstance(node, ast.Import):
-            found.update(a.name for a in node.names)
-    return {m for m in found if m.startswith("filament")}
-
-
-@pytest.mark.parametrize("path", sorted(PACKAGE.glob("kernels/*.py")) + [PACKAGE / "laws.py"],
-                         ids=lambda p: p.name)
-def test_kernels_and_laws_import_no_upper_layer(path):
-    upward = sorted(m for m in _imports(path) if m.split(".")[1:2] and m.split(".")[1] in UPPER)
-    assert not upward, f"{path.name} imports {upward}"
-
-
-def test_the_import_check_resolves_relative_imports():
-    found = _imports(PACKAGE / "kernels" / "skein.py")
-    assert {"filament.laws", "filament.laws.peel_speed_scalar", "filament.kernels.layout"} <= found
-    assert "filament.scene" in _imports(PACKAGE / "reduced" / "cases.py")

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 import filament
-from filament.ensemble import draw_members, parse_ensemble
+from filament.studies.ensemble import draw_members, parse_ensemble
 
 REPO = Path(__file__).resolve().parents[1]
 MIXING = REPO / "scenarios" / "mixing"

@@ -5,6 +5,7 @@ the profile would time code the engine does not run.  A small profile also runs
 (no timing is asserted: benchmarks measure, tests do not).
 """
 import ast
+import math
 import inspect
 
 from filament.benchmarks.profile import PHASES, SUBPHASES, profile
@@ -38,7 +39,10 @@ def test_a_small_profile_runs():
     out = profile(64, bending=True, dims=2)
     assert set(PHASES) <= set(out) and out["whole step"] > 0.0
     assert all(sub in out for subs in SUBPHASES.values() for sub in subs)
-    assert all(v == v for v in out.values())
+    assert all(math.isfinite(v) for v in out.values())
+    # every timed phase takes time; only the remainder (the step less its timed phases) may
+    # come out negative
+    assert all(v > 0.0 for k, v in out.items() if k != "remainder"), out
 
 
 def test_the_workspace_holds_every_end_slot_of_the_step():

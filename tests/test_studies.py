@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from filament.cli import main
-from filament.research import ALIGN_TOL, _plot, alignment_axis, stretching_direction
+from filament.studies.research import ALIGN_TOL, _plot, alignment_axis, stretching_direction
 from filament.scene import SceneError, load_scene
 
 REPO = Path(__file__).resolve().parents[1]
@@ -75,7 +75,7 @@ def test_no_empty_figure(tmp_path):
 
 
 def test_research_angles_keep_degrees_and_accept_units():
-    from filament.research import _angles
+    from filament.studies.research import _angles
     assert _angles("--angles", "0,15,90") == [0.0, 15.0, 90.0]
     assert _angles("--angles", "0.5rad, 30deg") == pytest.approx([math.degrees(0.5), 30.0])
     with pytest.raises(SceneError, match="^--angles must be a number in radians or a string"):
@@ -83,7 +83,7 @@ def test_research_angles_keep_degrees_and_accept_units():
 
 
 def test_turned_angles_stay_within_a_turn():
-    from filament.research import turned
+    from filament.studies.research import turned
     s = load_scene(PINNED)
     t = turned(s, alignment_axis(s) + math.radians(270))
     assert abs(t.thread.angle) <= math.pi

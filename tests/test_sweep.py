@@ -10,7 +10,7 @@ import pytest
 from filament.cli import main as cli_main
 from filament.reduced import pinned_skein, unravel_times
 from filament.scene import SceneError, load_scene
-from filament.sweep import parse_param, run_sweep
+from filament.studies.sweep import parse_param, run_sweep
 
 SCENE = Path(__file__).resolve().parents[1] / "scenarios" / "paper" / "pinned_skein.toml"
 PARAMS = [("head.peel.force_ratio", [0.5, 2.0, 8.0]), ("head.peel.exponent", [0.0, 0.5, 1.0])]

@@ -20,7 +20,7 @@ import csv
 import re
 
 import filament
-from filament.ensemble import draw_members, parse_ensemble
+from filament.studies.ensemble import draw_members, parse_ensemble
 
 
 def _toml_value(v) -> str:

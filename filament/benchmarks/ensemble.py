@@ -3,7 +3,7 @@
 Members of ``scenarios/ensemble/free_skein_force_ratio.toml``: the paper's case C size
 (32 nodes, dt = 1 ms, 1,400-3,000 steps to depletion or t_end = 3 s), the force ratio
 drawn log-uniformly over 1..100 and the exponent from {1/2, 1}.  Each member runs
-in-process through :func:`filament.ensemble.run_batch` (no process start, import,
+in-process through :func:`filament.studies.ensemble.run_batch` (no process start, import,
 compile or file per member), in batches, on a pool of ``W`` worker processes that is
 started and warmed up (one batch per worker: imports and the numba cache) before the
 clock starts.  Goal: >= 10 members per second per core for both models.  Parallel
@@ -26,7 +26,7 @@ SCENE = ROOT / "scenarios" / "ensemble" / "free_skein_force_ratio.toml"
 
 def _measure(scene, spec, model: str, workers: int, batch: int) -> tuple[float, float]:
     """(wall seconds, mean steps or ODE rows per member) for all members of ``spec``."""
-    from ..ensemble import draw_members, run_batch
+    from ..studies.ensemble import draw_members, run_batch
 
     items = list(enumerate(draw_members(spec)))
     times = list(spec.times)
@@ -51,7 +51,7 @@ def main(argv=None) -> int:
     p.add_argument("--models", default="reduced,filament", help="models, comma-separated")
     p.add_argument("--batch", type=int, default=0, help="members per task (0: members / (4 workers))")
     args = p.parse_args(argv)
-    from ..ensemble import parse_ensemble
+    from ..studies.ensemble import parse_ensemble
     from ..scene import load_scene
 
     scene = load_scene(SCENE)

@@ -75,7 +75,7 @@ def _xdmf_case(root: Path, n: int, repeats: int, **kw) -> float:
 
 def _whole_series(root: Path, fmt: str, n: int, frames: int) -> tuple[float, float, int, int]:
     """(total s, worst frame s, files, bytes) of ``frames`` frames written as ``fmt``."""
-    from ..output.vtk import open_frame_series
+    from ..output.series import open_frame_series
 
     pts, pd, sk, fd = synthetic_frame(n, 0.5)
     worst = 0.0

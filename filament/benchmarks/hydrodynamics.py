@@ -17,8 +17,9 @@ DEFAULT_SCENES = ("scenarios/paper/pinned_skein.toml", "scenarios/paper/free_ske
 
 def _stepper(scene, nodes: int, variant: str):
     """A warmed-up stepper of the variant, or the refusal's text."""
-    from ..engine import Filament, check_scene
-    from ..hydro_study import variant_scene
+    from ..engine import Filament
+    from ..simulation import check_scene
+    from ..studies.hydro_study import variant_scene
     from ..scene import SceneError, with_settings
 
     sc = with_settings(variant_scene(scene, variant), {"numerics.nodes": nodes,
@@ -50,7 +51,7 @@ def costs_per_step(scene, nodes: int, variants, steps: int, repeats: int) -> dic
 
 
 def main(argv=None) -> int:
-    from ..hydro_study import VARIANTS
+    from ..studies.hydro_study import VARIANTS
     from ..scene import load_scene
 
     p = argparse.ArgumentParser(prog="filament bench hydrodynamics", description=__doc__)

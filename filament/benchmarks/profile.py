@@ -23,17 +23,22 @@ one phase runs slower than the same phase in the step).
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from numba import njit
 
 from ..engine import Filament
 from ..kernels import layout as KL
 from ..kernels import step as S
+from ..kernels.cache import drop_stale_caches, kernel_sources
 from ..kernels.constraint import constraint_rows
 from ..kernels.ends import end_row
 from ..kernels.motion import node_rows
 from ..laws import slenderness, thread_drag
 from .speed import bench_scene, best_cpu_seconds, machine
+
+# the loops below inline the kernels' phases: their cache is stale whenever a kernel is
+drop_stale_caches(kernel_sources() + [Path(__file__).resolve()], owners=[Path(__file__).resolve()])
 
 #: the phases of one step, in the order the step calls them; the sub-phases of the
 #: assembly are timed on their own too (each row is a function the step runs)

@@ -80,7 +80,7 @@ def main(argv=None) -> int:
     for what, sec in rows:
         print(f"{what:<72} {sec:>10.4f}")
     if args.check:
-        from ..figures import quad_grid
+        from ..studies.figures import quad_grid
         t = time.perf_counter()
         Q = quad_grid(jobs=args.jobs, quiet=True)
         tq = time.perf_counter() - t

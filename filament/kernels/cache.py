@@ -1,20 +1,30 @@
 """Keep numba's on-disk cache of the kernels consistent with their sources.
 
 numba invalidates a cached function only when the file that defines it changes.
-The step kernel inlines and links functions from other files (the banded solvers,
-the flows, the peel root), so after an edit of one of those the cached step would
-silently keep running the old code.  :func:`drop_stale_caches` records a digest of
-all kernel sources next to the cache files and deletes the kernels' cache files
-whenever that digest changes, so everything compiles afresh once.
+The step kernel inlines and links functions from other files (the banded solver,
+the flows, the peel root, :mod:`filament.laws`), so after an edit of one of those the
+cached step would silently keep running the old code.  :func:`drop_stale_caches`
+records a digest of all kernel sources in every folder numba caches them in, and
+deletes the kernels' cache files there whenever that digest changes, so everything
+compiles afresh once.
+
+The folders are found the way numba finds them (its cache locators, in numba's
+order), so ``NUMBA_CACHE_DIR`` and the per-user fallback for a read-only install are
+honoured as well as ``__pycache__`` beside the sources.
 """
 from __future__ import annotations
 
 import hashlib
 from pathlib import Path
 
-from numba.core.registry import CPUDispatcher
-
 STAMP = "filament-kernels.stamp"
+KERNELS = Path(__file__).resolve().parent
+
+
+def kernel_sources() -> list[Path]:
+    """Every file whose code a compiled kernel may hold: the kernel modules and the
+    laws they inline."""
+    return sorted(KERNELS.glob("*.py")) + [KERNELS.parent / "laws.py"]
 
 
 def source_digest(sources) -> str:
@@ -25,27 +35,40 @@ def source_digest(sources) -> str:
     return h.hexdigest()
 
 
-def cache_dirs(dispatchers) -> set[Path]:
-    """The directories numba caches these compiled functions in."""
-    dirs = set()
-    for fn in dispatchers:
-        path = getattr(getattr(fn, "_cache", None), "_cache_path", None)
-        if path:
-            dirs.add(Path(path))
-    return dirs
+def _probe():  # pragma: no cover - only its code object is read
+    pass
 
 
-def drop_stale_caches(modules) -> None:
-    """Delete the cached kernels of ``modules`` if any of their sources changed.
+def cache_folder(source: Path) -> Path | None:
+    """The folder numba caches the functions of ``source`` in (None: no cache possible)."""
+    from numba.core import caching, config
 
-    A read-only or missing cache directory is left alone (numba then compiles in
-    memory or writes elsewhere itself).
-    """
-    sources = [Path(m.__file__) for m in modules]
-    names = {p.stem for p in sources}
+    if getattr(config, "CACHE_LOCATOR_CLASSES", None):  # a user's own locators
+        return None
+    impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl   # renamed in numba 0.61
+    for cls in impl._locator_classes:
+        try:
+            locator = cls.from_function(_probe, str(source))
+        except Exception:  # a locator that cannot serve this file
+            locator = None
+        if locator is not None:
+            return Path(locator.get_cache_path())
+    return None
+
+
+def drop_stale_caches(sources=None, owners=None) -> list[Path]:
+    """Delete the cached functions of ``owners`` (default: ``sources``) in every cache
+    folder whose stamp does not match the digest of ``sources`` (default:
+    :func:`kernel_sources`); returns the folders cleared.  Each folder is guarded by one
+    set of owners.  A read-only or missing cache folder is left alone (numba then
+    compiles in memory or writes elsewhere itself)."""
+    sources = [Path(p) for p in (sources or kernel_sources())]
+    owners = [Path(p) for p in (owners or sources)]
+    names = {p.stem for p in owners}
     digest = source_digest(sources)
-    dispatchers = [v for m in modules for v in vars(m).values() if isinstance(v, CPUDispatcher)]
-    for folder in cache_dirs(dispatchers):
+    folders = {f for f in (cache_folder(p) for p in owners) if f is not None}
+    cleared = []
+    for folder in sorted(folders):
         stamp = folder / STAMP
         try:
             if stamp.read_text() == digest:
@@ -58,5 +81,7 @@ def drop_stale_caches(modules) -> None:
                 if f.suffix in (".nbi", ".nbc") and f.name.split(".", 1)[0] in names:
                     f.unlink()
             stamp.write_text(digest)
+            cleared.append(folder)
         except OSError:
             continue
+    return cleared

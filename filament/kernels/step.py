@@ -902,25 +902,3 @@ def advance(t_stop, max_steps, model, st, wk):
         if s != ST_OK:
             return s, done
     return ST_OK, done
-
-
-def _drop_stale_caches():
-    import sys
-
-    from . import (banded, banded_rows, bdf, constraint, control, derivatives, disturbance, ends,
-                   flow, interactions, layout, motion, motion_rows, nonlocal_flow, nonlocal_sbt,
-                   skein, sphere_flow)
-    from .. import laws
-    from .cache import drop_stale_caches
-    # the multi-thread kernels inline this step too; they are named by their file only
-    # (importing them here would be circular)
-    from pathlib import Path
-    from types import SimpleNamespace
-    threads = SimpleNamespace(__file__=str(Path(__file__).with_name("threads.py")))
-    drop_stale_caches([sys.modules[__name__], banded, banded_rows, bdf, constraint, control,
-                       derivatives, disturbance, ends, flow, interactions, layout, motion,
-                       motion_rows, nonlocal_flow, nonlocal_sbt, skein, sphere_flow, laws,
-                       threads])
-
-
-_drop_stale_caches()

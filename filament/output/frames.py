@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .vtk import read_pvd
+from .vtk import read_pvd, read_vtm
 
 __all__ = ["load_frames", "read_vtm"]
 
@@ -33,16 +33,3 @@ def load_frames(run: Path) -> list[dict]:
             continue
         frames.setdefault(e["timestep"], {"t": e["timestep"]})[PARTS.get(e["part"], str(e["part"]))] = path
     return [frames[t] for t in sorted(frames)]
-
-
-def read_vtm(path: Path) -> list[tuple[str, dict[str, Path]]]:
-    """The blocks of a frame's ``.vtm`` (a run of several threads): (thread name, {data set
-    name: file}) in order."""
-    import xml.etree.ElementTree as ET
-
-    path = Path(path)
-    out = []
-    for block in ET.parse(path).getroot().iter("Block"):
-        out.append((block.get("name"), {ds.get("name"): path.parent / ds.get("file")
-                                        for ds in block.iter("DataSet")}))
-    return out

@@ -42,7 +42,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 __all__ = ["FrameSeries", "ThreadFrameSeries", "open_frame_series", "write_vtp", "write_vti", "write_flow_grid",
-           "read_pvd", "sphere_mesh", "PARTS", "PART_NAMES", "FRAME_FORMATS"]
+           "read_pvd", "sphere_mesh", "PARTS", "PART_NAMES", "read_vtm"]
 
 #: part number in frames.pvd -> file prefix
 PARTS = {0: "thread", 1: "skeins", 2: "spheres"}
@@ -411,8 +411,6 @@ class ThreadFrameSeries:
         per_thread: dict[str, list[dict]] | None = None
         if resume_at is not None and self.pvd_path.exists():
             # keep the frames up to t0 (as FrameSeries does), each thread's files with them
-            from .frames import read_vtm
-
             t_keep = float(resume_at) * (1 + math.copysign(_RESUME_RTOL, resume_at)) + _RESUME_ATOL
             per_thread = {name: [] for name in self.names}
             part_of = {v: k for k, v in PART_NAMES.items()}
@@ -480,24 +478,6 @@ class ThreadFrameSeries:
             series.close()
 
 
-#: output.format -> what the frames are written as
-FRAME_FORMATS = ("vtp", "xdmf")
-
-
-def open_frame_series(run_path: str | Path, format: str = "vtp", resume_at: float | None = None,
-                      **kw):
-    """The frame writer of ``output.format``: :class:`FrameSeries` (``"vtp"``: ``frames.pvd``
-    + ``frames/*.vtp``) or :class:`filament.output.xdmf.XdmfFrameSeries` (``"xdmf"``:
-    ``frames.xdmf`` + ``frames.h5``); keyword arguments as :class:`FrameSeries`."""
-    if format == "xdmf":
-        from .xdmf import XdmfFrameSeries
-
-        return XdmfFrameSeries(run_path, resume_at=resume_at, **kw)
-    if format != "vtp":
-        raise ValueError(f"unknown frame format {format!r}, expected one of {FRAME_FORMATS}")
-    return FrameSeries(run_path, resume_at=resume_at, **kw)
-
-
 def write_flow_grid(run_path: str | Path, flow_field, bounds, shape, name: str = "flow.vti") -> Path:
     """The background flow ``flow_field.velocity`` sampled on a grid, as ``run_path/flow.vti``.
 
@@ -517,3 +497,14 @@ def write_flow_grid(run_path: str | Path, flow_field, bounds, shape, name: str =
     write_vti(path, [b[0], b[2], b[4]], spacing, shp,
               {"velocity": u, "speed": np.linalg.norm(u, axis=1)})
     return path
+
+
+def read_vtm(path: Path) -> list[tuple[str, dict[str, Path]]]:
+    """The blocks of a frame's ``.vtm`` (a run of several threads): (thread name, {data set
+    name: file}) in order."""
+    path = Path(path)
+    out = []
+    for block in ET.parse(path).getroot().iter("Block"):
+        out.append((block.get("name"), {ds.get("name"): path.parent / ds.get("file")
+                                        for ds in block.iter("DataSet")}))
+    return out

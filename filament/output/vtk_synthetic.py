@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .vtk import open_frame_series
+from .series import open_frame_series
 
 __all__ = ["synthetic_frame", "write_synthetic_run"]
 

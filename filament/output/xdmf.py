@@ -67,7 +67,7 @@ def _h5py():
     try:
         import h5py
     except ImportError:  # pragma: no cover - h5py is in the test extra
-        from ..scene import SceneError
+        from ..errors import SceneError
 
         raise SceneError("output.format", "= 'xdmf' needs h5py (pip install 'hagfish-filament[xdmf]'), "
                                           "got no h5py") from None

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from .hydro_study import T_END_FACTOR, T_TARGET, VARIANTS, _fmt, _write_csv, variant_scene
-from .scene import Scene, SceneError, load_scene, one_thread, parse_scene
+from ..scene import Scene, SceneError, load_scene, one_thread, parse_scene
 
 __all__ = ["pair_scene", "neighbour_study"]
 
@@ -39,7 +39,7 @@ def _skein_radius(scene: Scene) -> float:
 
 def _normal(scene: Scene) -> np.ndarray:
     """The in-plane unit normal of the thread's initial chord (tail to head)."""
-    from .engine import initial_centreline
+    from ..engine import initial_centreline
 
     X = initial_centreline(scene, 8, 3)
     chord = X[-1] - X[0]
@@ -65,7 +65,7 @@ def pair_scene(scene: Scene, separation: float, variant: str,
 
 
 def _run(sc: Scene, out: Path, quiet: bool) -> dict:
-    from .runner import run_scene
+    from ..runner import run_scene
 
     start = time.perf_counter()
     s = run_scene(sc, out, force=True, quiet=quiet)
@@ -79,8 +79,8 @@ def neighbour_study(scene: Scene, separations, out: str | Path, variants=tuple(V
     """Run the pair at every separation (in skein radii) in every variant, and the single
     thread in every variant; write the table and the figure; return the rows.  An existing,
     non-empty ``out`` is refused unless ``force`` (which clears it first)."""
-    from .engine import check_scene
-    from .output.records import prepare_result_folder
+    from ..simulation import check_scene
+    from ..output.records import prepare_result_folder
 
     for variant in variants:    # refuse what cannot be built before any folder is touched
         check_scene(variant_scene(scene, variant, t_end_factor))

@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .bundled import bundled_root
+from ..bundled import bundled_root
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SCENES = bundled_root() / "scenarios" / "paper"
 #: in a checkout the figures and the P_min table go into docs/; from an installed
 #: package into ./figures, and no document is edited
@@ -48,15 +48,15 @@ def add_arguments(p) -> None:
 
 # --------------------------------------------------------------------------- the grid
 def _row(key: str, m: float) -> tuple:
-    from .reduced.grid import t50_quad_row
+    from ..reduced.grid import t50_quad_row
 
     return key, m, t50_quad_row(key, m)
 
 
 def quad_grid(jobs: int = 1, quiet: bool = False) -> np.ndarray:
     """t50 (s, inf = never) by quadrature, shape (4 cases, 6 m, 40 P)."""
-    from .progress import Progress
-    from .reduced.grid import PAPER_EXPONENTS, PAPER_FORCE_RATIOS
+    from ..progress import Progress
+    from ..reduced.grid import PAPER_EXPONENTS, PAPER_FORCE_RATIOS
 
     tasks = [(k, m) for k in LETTERS for m in PAPER_EXPONENTS]
     out = np.full((len(LETTERS), len(PAPER_EXPONENTS), len(PAPER_FORCE_RATIOS)), np.inf)
@@ -85,9 +85,9 @@ def quad_grid(jobs: int = 1, quiet: bool = False) -> np.ndarray:
 
 def pmin_table(grid: np.ndarray | None = None) -> tuple[str, dict]:
     """Markdown table of P_min per case and m: bisection value and first grid point."""
-    from .reduced.grid import (PAPER_EXPONENTS, PAPER_FORCE_RATIOS, T_PHYSIOLOGICAL, p_min,
+    from ..reduced.grid import (PAPER_EXPONENTS, PAPER_FORCE_RATIOS, T_PHYSIOLOGICAL, p_min,
                                paper_cases)
-    from .reduced.times import unravel_times
+    from ..reduced.times import unravel_times
 
     names = {0.0: "0", 0.25: "1/4", 1.0 / 3.0: "1/3", 0.5: "1/2", 0.75: "3/4", 1.0: "1"}
     P = np.asarray(PAPER_FORCE_RATIOS)
@@ -118,15 +118,15 @@ def pmin_table(grid: np.ndarray | None = None) -> tuple[str, dict]:
 
 # --------------------------------------------------------------------------- plots
 def _scene_case(name: str):
-    from .reduced.model import reduced_case
-    from .scene import load_scene
+    from ..reduced.model import reduced_case
+    from ..scene import load_scene
 
     scene = load_scene(SCENES / f"{name}.toml")
     return scene, reduced_case(scene).case
 
 
 def _curve(case, t_end):
-    from .reduced.model import trajectory
+    from ..reduced.model import trajectory
 
     rows = trajectory(case, t_end, t_end / 400.0)
     t = np.array([r[0] for r in rows])
@@ -139,7 +139,7 @@ def plot_case(key: str, out: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .reduced.times import unravel_times
+    from ..reduced.times import unravel_times
 
     scene, case = _scene_case(CASE_FILES[key])
     times = unravel_times(case)
@@ -176,7 +176,7 @@ def plot_suction(out: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .reduced.times import unravel_times
+    from ..reduced.times import unravel_times
 
     fig, ax = plt.subplots(figsize=(6.5, 4))
     colours = {"0.3": "gold", "0.6": "darkorange", "0.9": "green"}
@@ -213,7 +213,7 @@ def plot_depletiontime_all(grid: np.ndarray, out: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .reduced.grid import PAPER_EXPONENTS, PAPER_FORCE_RATIOS, T_PHYSIOLOGICAL, paper_cases
+    from ..reduced.grid import PAPER_EXPONENTS, PAPER_FORCE_RATIOS, T_PHYSIOLOGICAL, paper_cases
 
     P = np.asarray(PAPER_FORCE_RATIOS)
     names = ["0", "1/4", "1/3", "1/2", "3/4", "1"]

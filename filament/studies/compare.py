@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .output.plots import read_history
-from .output.records import write_json_atomic
-from .runner import run_scene
-from .scene import load_scene, one_thread, with_settings
+from ..output.plots import read_history
+from ..output.records import write_json_atomic
+from ..runner import run_scene
+from ..scene import load_scene, one_thread, with_settings
 
 
 def add_arguments(p) -> None:
@@ -33,9 +33,9 @@ COMPARE_FILES = ("reduced", "filament", "compare.json", "compare.png")
 
 def compare(scene, out: Path, *, force: bool = False, quiet: bool = True) -> dict:
     """Run both models; return a dictionary of the comparison (also written as JSON)."""
-    from .engine import check_scene as check_full
-    from .output.records import prepare_result_folder
-    from .reduced import check_scene
+    from ..simulation import check_scene as check_full
+    from ..output.records import prepare_result_folder
+    from ..reduced import check_scene
 
     reduced_scene = with_settings(scene, {"model": "reduced"})
     check_scene(reduced_scene)  # refuse a non-aligned scene before any work

@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .scene import Scene, SceneError, load_scene, one_thread, with_settings
+from ..scene import Scene, SceneError, load_scene, one_thread, with_settings
 
 __all__ = ["flow_axis", "alignment_axis", "stretching_direction", "turned", "run_full",
            "run_reduced", "angle_study", "forceratio_study", "add_arguments", "main"]
@@ -78,7 +78,7 @@ def flow_axis(scene: Scene) -> float:
 def stretching_direction(flow, point) -> float | None:
     """Angle (rad, in (-pi/2, pi/2]) of the principal stretching direction of the strain
     rate E = (grad u + grad u^T) / 2 in the x-y plane at ``point``; None where E = 0."""
-    from .flows import FlowField
+    from ..flows import FlowField
 
     field = flow if isinstance(flow, FlowField) else FlowField(flow)
     J = field.gradient(np.asarray(point, float)[None, :3])[0][:2, :2]
@@ -163,8 +163,8 @@ def with_force_ratio(scene: Scene, P: float) -> Scene:
 # --------------------------------------------------------------------------- one point
 def run_full(scene: Scene, chunk: float | None = None) -> dict:
     """Run the full model to the scene's stop condition, without files; never raises."""
-    from .engine import Filament
-    from .flows import FlowField
+    from ..engine import Filament
+    from ..flows import FlowField
 
     out = dict(t50=None, t_dep=None, t_align=None, max_curvature=0.0, min_tension=0.0,
                max_length_error=None, status="t_end", wall_s=0.0)
@@ -231,7 +231,7 @@ def _point(job):
 
 
 def _run_jobs(jobs: list, n_proc: int, quiet: bool, label: str) -> list[dict]:
-    from .progress import Progress
+    from ..progress import Progress
 
     bar = Progress(len(jobs), quiet=quiet, label=label, unit="points")
     results: list = [None] * len(jobs)
@@ -256,7 +256,7 @@ _FULL_COLS = ("t50", "t_dep", "t_align", "max_curvature", "min_tension", "max_le
 def angle_study(scene: Scene, angles_deg: list[float], out: str | Path, *, pivot: str = "auto",
                 jobs: int = 2, quiet: bool = True, force: bool = False) -> list[dict]:
     """t50, t_dep vs the initial angle (degrees from :func:`alignment_axis`); CSV + PNG in ``out``."""
-    from .output.records import prepare_result_folder
+    from ..output.records import prepare_result_folder
 
     axis = alignment_axis(scene, pivot)
     scenes = [turned(scene, axis + math.radians(a), pivot) for a in angles_deg]  # refuse early
@@ -277,7 +277,7 @@ def angle_study(scene: Scene, angles_deg: list[float], out: str | Path, *, pivot
 def forceratio_study(scene: Scene, P: list[float], out: str | Path, *, jobs: int = 2,
                      quiet: bool = True, force: bool = False) -> list[dict]:
     """t50, t_dep vs the force ratio P, full model at the scene's angle and aligned reduced model."""
-    from .output.records import prepare_result_folder
+    from ..output.records import prepare_result_folder
 
     scenes = [with_force_ratio(scene, p) for p in P]
     out = prepare_result_folder(out, force=force, command="research forceratio",
@@ -296,7 +296,7 @@ def forceratio_study(scene: Scene, P: list[float], out: str | Path, *, jobs: int
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
-    from .output.records import write_text_atomic
+    from ..output.records import write_text_atomic
 
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -351,7 +351,7 @@ def _plot(path: Path, rows: list[dict], xkey: str, xlabel: str, title: str, log:
 # --------------------------------------------------------------------------- CLI
 def _angles(name: str, text: str) -> list[float]:
     """``--angles``: degrees when a value has no unit; ``0.5rad``, ``30deg`` with one."""
-    from .scene import parse_angle
+    from ..scene import parse_angle
 
     out = []
     for item in (v.strip() for v in text.split(",")):
@@ -467,7 +467,7 @@ def shape_figure(scene: Scene, times: list[float], path: str | Path, title: str 
 
     Regenerates docs/figures/curved_<scene>.png (``python3 -m filament.research figure SCENE``).
     """
-    from .engine import Filament
+    from ..engine import Filament
 
     fil = Filament(with_settings(scene, {"model": "filament"}))
     dt = scene.numerics.dt

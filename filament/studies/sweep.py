@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .scene import Scene, SceneError, load_scene, with_settings
+from ..scene import Scene, SceneError, load_scene, with_settings
 
 __all__ = ["parse_param", "sweep_points", "run_point", "run_sweep", "require_dask", "add_arguments",
            "main"]
@@ -133,7 +133,7 @@ def run_point(scene: Scene, point: dict, model: str, out_dir: str | None = None)
         if model == "reduced":
             summary = _reduced_summary(sc)
         else:
-            from .runner import run_scene
+            from ..runner import run_scene
 
             # force: a point retried on another worker replaces a partial run (a live one
             # holds the folder's lock, and the retry is refused instead)
@@ -154,9 +154,9 @@ def run_point(scene: Scene, point: dict, model: str, out_dir: str | None = None)
 
 def _reduced_summary(scene: Scene) -> dict:
     """The reduced model's summary values for a run to run.t_end, without files."""
-    from .reduced.model import check_scene
-    from .reduced.times import unravel_times
-    from .reduced.model import trajectory
+    from ..reduced.model import check_scene
+    from ..reduced.times import unravel_times
+    from ..reduced.model import trajectory
 
     case = check_scene(scene).case
     times = unravel_times(case)
@@ -193,8 +193,8 @@ def run_sweep(scene: Scene, params: list[tuple[str, list]], out: str | Path, *, 
     ``scheduler`` is a Dask scheduler address or a ``dask.distributed.Client``.  A
     non-empty ``out`` is refused (SceneError) unless ``force``, which clears it first.
     """
-    from .output.records import prepare_result_folder
-    from .progress import Progress
+    from ..output.records import prepare_result_folder
+    from ..progress import Progress
 
     model = model or scene.model
     points = sweep_points(scene, params)  # refuse bad parameters before any work
@@ -242,7 +242,7 @@ def run_sweep(scene: Scene, params: list[tuple[str, list]], out: str | Path, *, 
 
 
 def _write_csv(path: Path, names: list[str], rows: list[dict]) -> None:
-    from .output.records import write_text_atomic
+    from ..output.records import write_text_atomic
     import io
 
     buf = io.StringIO()

@@ -20,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-from .scene import Scene, SceneError, load_scene, one_thread, with_settings
+from ..scene import Scene, SceneError, load_scene, one_thread, with_settings
 
 __all__ = ["VARIANTS", "variant_scene", "hydrodynamics_study"]
 
@@ -45,8 +45,8 @@ def variant_scene(scene: Scene, variant: str, t_end_factor: float = 1.0) -> Scen
 
 
 def _run_one(scene: Scene, variant: str, out: Path, quiet: bool, t_end_factor: float) -> dict:
-    from .engine import check_scene
-    from .runner import run_scene
+    from ..simulation import check_scene
+    from ..runner import run_scene
 
     row = dict(scene=scene.name, variant=variant, t50=None, t_dep=None, rel_t50=None,
                rel_t_dep=None, steps=None, wall_s=None, ms_per_step=None, status="")
@@ -76,7 +76,7 @@ def hydrodynamics_study(scenes: list[Scene], out: str | Path, variants=tuple(VAR
                         force: bool = False) -> list[dict]:
     """Run every scene in every variant; write the table and the figure; return the rows.
     An existing, non-empty ``out`` is refused unless ``force`` (which clears it first)."""
-    from .output.records import prepare_result_folder
+    from ..output.records import prepare_result_folder
 
     names = _unique_names(scenes)
     out = prepare_result_folder(out, force=force, command="research hydrodynamics",
@@ -189,7 +189,7 @@ def full_model_t50(scene: Scene, variant: str, force_ratio: float, t_target: flo
     """t50 (s) of the full model at ``force_ratio`` (``head``/``tail`` skein's
     ``peel.force_ratio``), or None if it is not reached by ``t_target`` (the run stops
     there: only the side of ``t_target`` matters to the bisection)."""
-    from .engine import Filament
+    from ..engine import Filament
 
     end = scene.skein_ends()[0]
     sc = with_settings(variant_scene(scene, variant),
@@ -267,7 +267,7 @@ def main(args) -> int:
     scenes = [one_thread(load_scene(p, args.set), "filament research hydrodynamics")
               for p in args.scenes]
     if args.pmin:
-        from .engine import check_scene
+        from ..simulation import check_scene
         for sc in scenes:
             if not sc.skein_ends():
                 raise SceneError("head.kind", f"{sc.name}: P_min needs a skein end")
@@ -279,7 +279,7 @@ def main(args) -> int:
     if "local" not in variants:
         # only effects were asked for: if the full model can build none of them, say so
         # now (exit 2, one line) instead of writing a table of refusals
-        from .engine import check_scene
+        from ..simulation import check_scene
         errors = []
         for sc in scenes:
             for v in variants:

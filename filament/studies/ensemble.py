@@ -65,7 +65,7 @@ from typing import Any
 
 import numpy as np
 
-from .scene import Scene, SceneError, load_scene, one_thread, with_settings
+from ..scene import Scene, SceneError, load_scene, one_thread, with_settings
 
 __all__ = ["Draw", "EnsembleSpec", "parse_ensemble", "draw_members", "run_member", "run_batch",
            "run_ensemble", "add_arguments", "main", "prepare_out_dir"]
@@ -237,7 +237,7 @@ def parse_ensemble(scene: Scene, members: int | None = None, seed: int | None = 
 
 def _model_check(scene: Scene, model: str) -> None:
     if model == "reduced":
-        from .reduced.model import check_scene
+        from ..reduced.model import check_scene
 
         rs = check_scene(scene)
         # a reduced member is integrated by solve_in_time, which solves the aligned cases
@@ -246,7 +246,7 @@ def _model_check(scene: Scene, model: str) -> None:
                                        "which reduced ensemble members do not solve; align it or "
                                        "use --model filament")
         return
-    from .engine import check_scene
+    from ..simulation import check_scene
     check_scene(scene)
 
 
@@ -304,9 +304,9 @@ def run_member(scene: Scene, times, frames_dir: str | None = None) -> dict:
 
 
 def _reduced_member(scene: Scene, times: np.ndarray) -> dict:
-    from .flows import pack_time
-    from .reduced.model import initial_skein_coordinate, reduced_case
-    from .reduced.timed import solve_in_time
+    from ..flows import pack_time
+    from ..reduced.model import initial_skein_coordinate, reduced_case
+    from ..reduced.timed import solve_in_time
 
     rs = reduced_case(scene)
     case = rs.case
@@ -339,7 +339,7 @@ def _run_until(fil, short_of, advance, stop_at_depletion: bool) -> str:
 
 
 def _filament_member(scene: Scene, times: np.ndarray) -> dict:
-    from .engine import Filament
+    from ..engine import Filament
 
     fil = Filament(scene)
     if fil.adaptive:
@@ -400,7 +400,7 @@ def _member_status(fil, status: str) -> str:
 
 
 def _member_with_files(scene: Scene, times: np.ndarray, frames_dir: str) -> dict:
-    from .runner import run_scene
+    from ..runner import run_scene
 
     summary = run_scene(scene, frames_dir, force=True, quiet=True)
     hist = np.genfromtxt(Path(frames_dir) / "history.csv", delimiter=",", names=True)
@@ -429,7 +429,7 @@ def prepare_out_dir(out: Path, *, force: bool, resume: bool) -> None:
     """Refuse an ``out`` that already holds results unless ``force`` (clear it, if a
     filament study wrote it: :func:`filament.output.records.prepare_result_folder`) or
     ``resume`` (continue the ensemble in it)."""
-    from .output.records import prepare_result_folder
+    from ..output.records import prepare_result_folder
 
     if resume:
         if not (out / "ensemble_spec.json").is_file():
@@ -463,8 +463,8 @@ def run_ensemble(scene: Scene, spec: EnsembleSpec, out: str | Path, *, model: st
                  force: bool = False, frames: bool = False, batch: int | None = None,
                  quiet: bool = True) -> list[dict]:
     """Run the ensemble; write the CSV, JSON and figures into ``out``; return the rows."""
-    from .output.records import write_json_atomic
-    from .progress import Progress
+    from ..output.records import write_json_atomic
+    from ..progress import Progress
 
     model = model or scene.model
     out = Path(out).resolve()   # workers never see a path relative to their cwd
@@ -558,7 +558,7 @@ def _label(settings: dict) -> str:
 def _read_done(path: Path) -> dict[int, dict]:
     """Finished members from ``members.jsonl``; the file is rewritten without a line
     that a kill cut short (that member runs again), so new lines start clean."""
-    from .output.records import write_text_atomic
+    from ..output.records import write_text_atomic
 
     done = {}
     if not path.is_file():
@@ -586,7 +586,7 @@ def _l_column(t: float) -> str:
 
 
 def _write_csv(path: Path, spec: EnsembleSpec, rows: list[dict]) -> None:
-    from .output.records import write_text_atomic
+    from ..output.records import write_text_atomic
 
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -615,7 +615,7 @@ def _versions() -> dict:
     import numba
     import scipy
 
-    from . import __version__
+    from ..version import __version__
     v = {"filament": __version__, "python": platform.python_version(), "numpy": np.__version__,
          "scipy": scipy.__version__, "numba": numba.__version__}
     try:

@@ -1,0 +1,35 @@
+"""A run of the full filament model, for a scene of one thread or of several.
+
+The one-thread stepper (:mod:`filament.engine`) and the stepper of several threads
+together (:mod:`filament.multi`) share these two entry points; callers need not ask
+which a scene needs.
+"""
+from __future__ import annotations
+
+from .scene import Scene
+
+__all__ = ["check_scene", "simulate"]
+
+
+def check_scene(scene: Scene) -> None:
+    """Refusals specific to the full model, before any file is written."""
+    if scene.threads:
+        from .multi import check_scene as check_threads
+
+        check_threads(scene)
+    else:
+        from .engine import check_scene as check_thread
+
+        check_thread(scene)
+
+
+def simulate(scene: Scene, run_dir, progress) -> dict:
+    """Run the full model to the scene's stop condition; write history, frames,
+    checkpoints (see :func:`filament.engine.simulate`)."""
+    if scene.threads:
+        from .multi import simulate as simulate_threads
+
+        return simulate_threads(scene, run_dir, progress)
+    from .engine import simulate as simulate_thread
+
+    return simulate_thread(scene, run_dir, progress)
