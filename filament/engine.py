@@ -233,6 +233,16 @@ class Filament:
             st, done = K.advance(np.inf, int(steps), self.model, self.state, self._work)
         return self._after(st)
 
+    def warm_up(self) -> None:
+        """Compile the kernels this run calls, or load them from numba's cache: each entry
+        point is called once with no step to take, on this run's own arrays (so with
+        their types), and the derivatives the diagnostics read are computed once."""
+        if self.adaptive:
+            KC.advance_adaptive(-np.inf, 0, self.model, self.state, self._work)
+        else:
+            K.advance(-np.inf, 0, self.model, self.state, self._work)
+        self.derivatives()
+
     def _start_adaptive(self) -> int:
         """The first two steps of an error-controlled run, with their step checked.
 
@@ -698,6 +708,7 @@ def _simulate(fil: "Filament", scene: Scene, run_dir, progress) -> dict:
     def row():
         history.write(fil.diagnostics().values())
 
+    compile_s = progress.warm_up(fil.warm_up)
     start = time.perf_counter()
     if resume_t is None:
         row()
@@ -753,7 +764,7 @@ def _simulate(fil: "Filament", scene: Scene, run_dir, progress) -> dict:
         "t_dep": fil.t_dep, "t50": fil.t50, "L_final": fil.length, "Lmax": scene.max_length,
         "depleted": fil.all_depleted, "steps": fil.steps,
         "max_length_error": fil.max_length_error, "effects": fil.effects,
-        "wall_time_s": wall_before,
+        "wall_time_s": wall_before, "compile_time_s": compile_s,
         "t_final": fil.t, "exit_status": exit_status, "stop_reason": stop_reason,
         "status": status if exit_status else "completed",
         "t_dep_per_end": {n: (None if not math.isfinite(fil.diag[KL.D_TDEP0 + e]) else float(fil.diag[KL.D_TDEP0 + e]))

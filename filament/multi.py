@@ -134,6 +134,17 @@ class ThreadSet:
                                           self.freeze)
         return self._after(st, k)
 
+    def warm_up(self) -> None:
+        """Compile this run's kernels, or load them from numba's cache (as
+        :meth:`filament.engine.Filament.warm_up`)."""
+        if self.adaptive:
+            KT.advance_adaptive_threads(-np.inf, 0, *self._args(), self._status, self.interacting)
+        elif self.interacting:
+            KT.advance_interacting_threads(-np.inf, 0, *self._args(), self.freeze, self._status)
+        else:
+            KT.advance_threads(-np.inf, 0, *self._args(), self.freeze)
+        self.threads[0].derivatives()
+
     def _args(self):
         return self.models, self.states, self.works, self.running, self.clock
 
@@ -301,6 +312,7 @@ def _simulate(ts: ThreadSet, scene: Scene, run_dir, progress) -> dict:
         if scene.output.flow and resume_t is None:
             from .engine import _write_flow
             _write_flow(ts.threads[0], run_dir)
+    compile_s = progress.warm_up(ts.warm_up)
     start = time.perf_counter()
     events: list[dict] = []
 
@@ -362,7 +374,8 @@ def _simulate(ts: ThreadSet, scene: Scene, run_dir, progress) -> dict:
         "Lmax": float(sum(p["Lmax"] for p in per.values())),
         "depleted": ts.all_depleted, "steps": ts.steps,
         "max_length_error": float(max(p["max_length_error"] for p in per.values())),
-        "effects": scene.effects(), "wall_time_s": wall_before, "t_final": ts.t,
+        "effects": scene.effects(), "wall_time_s": wall_before, "compile_time_s": compile_s,
+        "t_final": ts.t,
         "exit_status": exit_status, "stop_reason": reason,
         "status": status if exit_status else "completed",
         "nodes": scene.numerics.nodes, "dt": scene.numerics.dt,

@@ -3,45 +3,28 @@
 Uses tqdm when stderr is a terminal; otherwise a plain line every few seconds
 (so logs of batch jobs stay readable).  ``quiet`` turns all of it off.
 
-A run whose numba kernels are not in the on-disk cache yet first says so
-(``compiling kernels (first run, ~300 s)... done in 348 s``), because the first
-report only comes once they are compiled.  :meth:`Progress.close` with a reason
-completes the bar at the time the run stopped, so a run that ends early by design
-(all skeins depleted) does not look like one that died at 75 %.
+Before its first step a full-model run compiles its numba kernels, or loads them from
+numba's cache (:meth:`Progress.warm_up`).  A warm-up that takes longer than
+:data:`ANNOUNCE_AFTER_S` is announced while it runs
+(``compiling kernels for this run (numba, cached for the next)... done in 41 s``);
+its duration is the run's ``compile_time_s``, kept out of ``wall_time_s``.
+:meth:`Progress.close` with a reason completes the bar at the time the run stopped,
+so a run that ends early by design (all skeins depleted) does not look like one that
+died at 75 %.
 """
 from __future__ import annotations
 
 import sys
+import threading
 import time
 
-# wall time of compiling the full model's kernels for the README's first command: 348 s
-# on the project's 2-core machine with the other core busy (`filament bench startup` for
-# a cold start)
-COMPILE_ESTIMATE_S = 300
-
-
-def kernels_need_compiling(model: str) -> bool:
-    """Whether a run of ``model`` will compile its numba kernels (no valid cache entry).
-
-    Reads the cache index of the full model's main kernel, the one a run calls first
-    and the largest to compile; numba drops an index whose source changed, and
-    :mod:`filament.kernels.cache` drops those whose inlined helpers changed, so a
-    present index means the run loads compiled code.  The reduced model compiles
-    in well under a second and is never announced.
-    """
-    if model != "filament":
-        return False
-    try:
-        from .kernels import step
-
-        return not step.advance._cache._cache_file._load_index()
-    except Exception:  # numba internals moved: say nothing rather than guess
-        return False
+#: a warm-up still running after this many seconds is compiling, not loading a cache
+ANNOUNCE_AFTER_S = 1.0
 
 
 class Progress:
     def __init__(self, total: float, *, quiet: bool = False, label: str = "t", unit: str = "s",
-                 min_interval: float = 0.5, compiling: bool = False):
+                 min_interval: float = 0.5):
         self.total = float(total)
         self.quiet = quiet
         self.label = label
@@ -52,15 +35,11 @@ class Progress:
         self._value = 0.0
         self._min_interval = min_interval
         self._first = None
-        self._compiling = compiling and not quiet
         self._tty = sys.stderr.isatty()
         self._closed = False
         if quiet:
             return
-        if self._compiling:
-            print(f"compiling kernels (first run, ~{COMPILE_ESTIMATE_S} s)...", end="",
-                  file=sys.stderr, flush=True)
-        elif self._tty:
+        if self._tty:
             self._open_bar()
 
     def _open_bar(self) -> None:
@@ -70,17 +49,49 @@ class Progress:
                          bar_format="{l_bar}{bar}| {n:.4g}/{total:.4g} " + self.unit +
                          " [{elapsed}<{remaining}]{postfix}")
 
-    def _compiled(self) -> None:
-        if self._compiling:
-            self._compiling = False
-            print(f" done in {time.perf_counter() - self._start:.0f} s", file=sys.stderr, flush=True)
-            if self._tty:
-                self._open_bar()
+    def warm_up(self, compile_kernels) -> float:
+        """Call ``compile_kernels`` (which compiles the run's kernels or loads them from
+        numba's cache) and return the seconds it took.  One that is still running after
+        :data:`ANNOUNCE_AFTER_S` is announced on stderr, and its duration when done (the
+        bar, if any, waits below the notice)."""
+        start = time.perf_counter()
+        announced = threading.Event()
+        lock = threading.Lock()
+
+        def announce():
+            with lock:
+                if not done.is_set():
+                    if self._bar is not None:
+                        self._bar.clear()
+                    print("compiling kernels for this run (numba, cached for the next)...", end="",
+                          file=sys.stderr, flush=True)
+                    announced.set()
+
+        done = threading.Event()
+        timer = None
+        if not self.quiet:
+            timer = threading.Timer(ANNOUNCE_AFTER_S, announce)
+            timer.daemon = True
+            timer.start()
+        try:
+            compile_kernels()
+        finally:
+            with lock:
+                done.set()
+            if timer is not None:
+                timer.cancel()
+        took = time.perf_counter() - start
+        if announced.is_set():
+            print(f" done in {took:.0f} s", file=sys.stderr, flush=True)
+            if self._bar is not None:
+                self._bar.refresh()
+        # the rate and ETA are of the simulation, not of the compiler
+        self._start += took
+        return took
 
     def update(self, value: float, extra: str = "") -> None:
         if self.quiet:
             return
-        self._compiled()
         value = min(float(value), self.total)
         if self._bar is not None:
             self._bar.update(value - self._value)
@@ -122,7 +133,6 @@ class Progress:
         self._closed = True
         if self.quiet:
             return
-        self._compiled()
         if self._bar is not None:
             if reason:
                 # stopped where the run was meant to stop: a full bar, then why

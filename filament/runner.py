@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from .output.records import RunDirectory, RunIOError
-from .progress import Progress, kernels_need_compiling
+from .progress import Progress
 from .scene import Scene, SceneError, first_difference, load_scene, resolved_dict, scene_hash, with_settings
 
 
@@ -118,8 +118,7 @@ def _run(scene: Scene, run_dir: RunDirectory, resume: bool, quiet: bool, info: d
     if resume:
         _check_resume(run_dir, scene)
     info.update(scene_hash=scene_hash(scene), resumed=bool(resume))
-    progress = Progress(scene.run.t_end, quiet=quiet,
-                        compiling=not quiet and kernels_need_compiling(scene.model))
+    progress = Progress(scene.run.t_end, quiet=quiet)
     start = time.perf_counter()
     try:
         run_dir.create()
@@ -141,7 +140,9 @@ def _run(scene: Scene, run_dir: RunDirectory, resume: bool, quiet: bool, info: d
         raise err from exc
     summary.setdefault("effects", scene.effects())
     summary["model"] = scene.model
-    summary["wall_time_s"] = summary.get("wall_time_s", 0.0) + time.perf_counter() - start
+    # the compile (or the load of numba's cache) is reported apart: compile_time_s
+    summary["wall_time_s"] = (summary.get("wall_time_s", 0.0) + time.perf_counter() - start
+                              - summary.get("compile_time_s", 0.0))
     summary.setdefault("scene", scene.name)
     summary.update(info)
     try:

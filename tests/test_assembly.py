@@ -1,10 +1,12 @@
-"""The assembled inextensibility rows of the coupled system (kernels/constraint.py).
+"""The rows of the coupled system and the step's solve of them.
 
-The interior blocks' constraint rows are written by the motion rows' loop and the end
-blocks' by ``constraint_rows``; every block must carry exactly the linearised
+The end rows are the numba kernels' (kernels/ends.py); the interior nodes' motion rows
+and every block's inextensibility row are built by the compiled core (core/rows.h),
+inside the solve's sweep.  Checked here: every block carries exactly the linearised
 constraint of its segment, ``e*_j . (x_(j+1) - x_j) / h* = h(V) / h*`` (block j + 1),
-and block 0 the dummy tension's row ``tau_(-1) = 0``, whatever the motion and end rows
-wrote before or after.  Exact comparison: the entries are single products.
+and block 0 the dummy tension's row ``tau_(-1) = 0`` (exact: the entries are single
+products); the head's peel-speed column, where the step solves it in slot 1, is built
+there; and the step's solve agrees with dense LU of the system it builds.
 """
 import numpy as np
 import pytest
@@ -13,84 +15,95 @@ from filament.benchmarks.speed import bench_scene
 from filament.engine import Filament
 from filament.kernels import layout as KL
 from filament.kernels import step as S
+from filament.kernels.native import step_rows
+
+ARGS = (150.0, 1e-3, 1.2, 0.8, 1.1e-5, 1.05e-5, 3e-4, 7e-4)   # c0 eta iso anis h_op h_c h_t h_h
+
+
+def state(dims, bending, skein, nodes=16):
+    f = Filament(bench_scene(nodes, bending=bending, skein=skein, dims=dims))
+    f.advance(3)
+    S.geometry(f._work)
+    return f
+
+
+def built_rows(f, swap=False):
+    """The whole system of this state, as the step builds it: end rows, then the core's."""
+    m, st, wk = f.model, f.state, f._work
+    c0, eta, iso, anis, h_op, h_c, h_t, h_h = ARGS
+    wk.blk[...] = np.nan   # whatever is not written shows
+    wk.rhs[...] = np.nan
+    S.assemble(m, st, wk, *ARGS)
+    if swap:
+        S._swap_end_columns(wk.rhs)
+    ih2 = 1.0 / h_op ** 2
+    q = m.par[KL.P_E] / eta * ih2 * ih2
+    step_rows(wk.blk, wk.rhs, wk.seg, wk.tang, wk.stiff, wk.wstar, m.sigma, wk.hist, wk.u3, c0, q,
+              iso, anis, h_op, h_c, h_t, h_h, swap)
+    return wk.blk.copy(), wk.rhs.copy()
 
 
 @pytest.mark.parametrize("dims", [2, 3])
 @pytest.mark.parametrize("bending", [False, True])
 def test_every_block_carries_its_segments_constraint(dims, bending):
-    f = Filament(bench_scene(16, bending=bending, skein=True, dims=dims))
-    f.advance(3)
-    m, st, wk = f.model, f.state, f._work
-    N, d = st.X.shape
-    S.geometry(wk)
-    wk.blk[...] = np.nan   # whatever is not written shows
-    wk.rhs[...] = np.nan
-    h_op, h_c, h_t, h_h = 1.1e-5, 1.05e-5, 3e-4, 7e-4
-    S.assemble(m, st, wk, 150.0, 1e-3, 1.2, 0.8, h_op, h_c, h_t, h_h)
+    f = state(dims, bending, True)
+    N, d = f.state.X.shape
+    blk, rhs = built_rows(f)
+    h_op, h_c, h_t, h_h = ARGS[4:]
     ih = 1.0 / h_op
     row0 = np.zeros((5, d + 1))
     row0[2, d] = 1.0
-    assert np.array_equal(wk.blk[0, :, d, :], row0)
-    assert np.array_equal(wk.rhs[0, d, :], np.zeros(3))
+    assert np.array_equal(blk[0, :, d, :], row0)
+    assert np.array_equal(rhs[0, d, :], np.zeros(3))
     for i in range(1, N):
         want = np.zeros((5, d + 1))
-        want[1, :d] = -wk.seg[i - 1] * ih
-        want[2, :d] = wk.seg[i - 1] * ih
-        assert np.array_equal(wk.blk[i, :, d, :], want), i
-        assert np.array_equal(wk.rhs[i, d, :], np.array([h_c, h_t, h_h]) * ih), i
+        want[1, :d] = -f._work.seg[i - 1] * ih
+        want[2, :d] = f._work.seg[i - 1] * ih
+        assert np.array_equal(blk[i, :, d, :], want), i
+        assert np.array_equal(rhs[i, d, :], np.array([h_c, h_t, h_h]) * ih), i
     # and every motion and end row was written too
-    assert np.isfinite(wk.blk).all() and np.isfinite(wk.rhs).all()
+    assert np.isfinite(blk).all() and np.isfinite(rhs).all()
 
 
-def test_written_out_motion_rows_are_their_generators_output():
-    """filament/kernels/motion_rows.py is generated; an edit by hand would be lost."""
-    from pathlib import Path
-
-    from filament.kernels import motion_rows, motion_rows_gen
-    assert Path(motion_rows.__file__).read_text() == motion_rows_gen.source()
+@pytest.mark.parametrize("dims", [2, 3])
+def test_the_swapped_rows_hold_the_heads_column_in_slot_1(dims):
+    f = state(dims, True, True)
+    blk, rhs = built_rows(f)
+    blk_s, rhs_s = built_rows(f, swap=True)
+    assert np.array_equal(blk, blk_s)
+    assert np.array_equal(rhs_s[:, :, [0, 2, 1]], rhs)
 
 
 @pytest.mark.parametrize("dims", [2, 3])
 @pytest.mark.parametrize("bending", [False, True])
 @pytest.mark.parametrize("skein", [False, True])
 @pytest.mark.parametrize("pinned_head", [False, True])
-def test_solve_assembling_the_interior_rows_matches_the_assembled_solve(dims, bending, skein,
-                                                                        pinned_head):
-    """The step's solve builds rows 2 .. N-4 inside the sweep from written-out
-    expressions; against the same system assembled in full by the general rows
-    (:func:`filament.kernels.motion.node_rows`) and solved by the general block solver
-    (with the head's peel-speed column moved to slot 1, where the step solves it and
-    leaves it), to 1e-10 relative as the block solver against dense LU
-    (tests/test_banded.py).  The unsolved columns' stale entries
-    must not leak into the solved ones.  A pinned head's system is swept from the tail
-    down, with rows 3 .. N-4 built in the sweep."""
-    from filament.kernels.banded import block_banded_solve
-
-    f = Filament(bench_scene(24, bending=bending, skein=skein, dims=dims))
-    f.advance(3)
+def test_the_steps_solve_matches_dense_lu_of_the_system_it_builds(dims, bending, skein,
+                                                                  pinned_head):
+    """The step's solve (rows built inside the sweep) against dense LU of the same system
+    built in full, to 1e-10 relative as the block solver against dense LU
+    (tests/test_banded.py); the head's peel-speed column is read where the step leaves it
+    (:func:`filament.kernels.step.peel_columns`).  A pinned head's system is swept from the
+    tail down."""
+    f = state(dims, bending, skein, nodes=24)
     m, st, wk = f.model, f.state, f._work
-    N = st.X.shape[0]
-    S.geometry(wk)
+    N, d = st.X.shape
+    b = d + 1
     if pinned_head:
         wk.ends[KL.E_KIND + 1] = KL.END_PINNED
-    args = (150.0, 1e-3, 1.2, 0.8, 1.1e-5, 1.05e-5, 3e-4, 7e-4)
-    S.assemble(m, st, wk, *args)
-    blk, rhs = wk.blk.copy(), wk.rhs.copy()
-    ncol = 2 if skein else 1
-    if skein:
-        rhs[:, :, [1, 2]] = rhs[:, :, [2, 1]]
-    assert block_banded_solve(blk, rhs, N, ncol, 2 if bending else 1, 2, wk.aug) > 0.0
-    if skein:
-        rhs[:, :, [1, 2]] = rhs[:, :, [2, 1]]
+    blk, rhs = built_rows(f)
+    A = np.zeros((N * b, N * b))
+    for i in range(N):
+        for t in range(5):
+            j = i + t - 2
+            if 0 <= j < N:
+                A[i * b:(i + 1) * b, j * b:(j + 1) * b] = blk[i, t]
+    want = np.linalg.solve(A, rhs.reshape(N * b, 3)).reshape(N, b, 3)
     wk.blk[...] = np.nan
     wk.rhs[...] = np.nan
-    S.assemble(m, st, wk, *args, False)
-    first = 3 if pinned_head else 2
-    assert np.isnan(wk.blk[first:N - 3]).all()  # the interior rows are left to the solve
-    assert not np.isnan(wk.blk[N - 3]).any() and not np.isnan(wk.blk[first - 1]).any()
-    wk.rhs[first:N - 3] = 1e300                 # stale, but finite
-    assert S.solve_coupled(m, wk, st.code, N, *args) > 0.0
+    S.assemble(m, st, wk, *ARGS)
+    assert S.solve_coupled(m, wk, st.code, *ARGS) > 0.0
     cols = [0, 2] if skein else [0]
     got_cols = [0, S.peel_columns(st.code)[1]] if skein else [0]
-    got, want = wk.rhs[:, :, got_cols], rhs[:, :, cols]
+    got, want = wk.rhs[:, :, got_cols], want[:, :, cols]
     assert np.abs(got - want).max() <= 1e-10 * np.abs(want).max()

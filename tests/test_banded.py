@@ -1,4 +1,4 @@
-"""The banded solvers of the step kernel against dense LU (numpy.linalg.solve).
+"""The step's block-banded solver (the compiled core) against dense LU (numpy.linalg.solve).
 
 The coupled position-tension system is block banded with blocks of size d + 1 and
 saddle-point diagonal blocks (a zero where a constraint row meets its own tension),
@@ -7,7 +7,7 @@ so the block solver pivots inside each block; agreement to 1e-10 relative.
 import numpy as np
 import pytest
 
-from filament.kernels.banded import block_banded_solve, tridiagonal_solve
+from filament.kernels.native import block_banded_solve, sweep_from_tail
 
 
 def _dense(blk, n):
@@ -82,7 +82,7 @@ def test_block_banded_solve_matches_dense(d, lower, upper, n, ncol, pinned):
     rhs = rng.normal(size=(n, b, 3))
     want = np.linalg.solve(A, rhs.reshape(n * b, 3)).reshape(n, b, 3)
     got = rhs.copy()
-    piv = block_banded_solve(blk.copy(), got, n, ncol, lower, upper, np.zeros((b, 3 * b + 3)))
+    piv = block_banded_solve(blk.copy(), got, n, ncol, lower, upper)
     assert piv > 0.0
     err = np.abs(got[:, :, :ncol] - want[:, :, :ncol]).max()
     assert err <= 1e-10 * np.abs(want[:, :, :ncol]).max()
@@ -94,26 +94,22 @@ def test_block_banded_solve_reports_a_singular_system():
     n, d = 6, 2
     blk = _saddle_blocks(np.random.default_rng(1), n, d + 1, 2, 2)
     blk[3, :, :, :] = 0.0
-    piv = block_banded_solve(blk, np.ones((n, d + 1, 3)), n, 3, 2, 2, np.zeros((3, 12)))
+    piv = block_banded_solve(blk, np.ones((n, d + 1, 3)), n, 3, 2, 2)
     assert piv == 0.0
 
 
-@pytest.mark.parametrize("n", [1, 2, 3, 10, 101])
-def test_tridiagonal_solve_matches_dense(n):
-    rng = np.random.default_rng(n)
-    lower, upper = rng.normal(size=n), rng.normal(size=n)
-    diag = 4.0 + rng.random(n)
-    A = np.diag(diag) + np.diag(lower[1:], -1) + np.diag(upper[:-1], 1)
-    rhs = rng.normal(size=(n, 3))
-    want = np.linalg.solve(A, rhs)
-    tridiagonal_solve(lower, diag, upper, rhs, np.zeros(n))
-    assert np.abs(rhs - want).max() <= 1e-12 * np.abs(want).max()
-
-
-def test_written_out_rows_are_their_generators_output():
-    """filament/kernels/banded_rows.py is generated; an edit by hand would be lost (and
-    would no longer be the general path's arithmetic that the generator writes out)."""
-    from pathlib import Path
-
-    from filament.kernels import banded_rows, banded_rows_gen
-    assert Path(banded_rows.__file__).read_text() == banded_rows_gen.source()
+@pytest.mark.parametrize("d", [2, 3])
+def test_the_sweep_direction_follows_the_head_row(d):
+    """From the tail down where the last row's motion rows have no tension entry (a pinned
+    head) or one over 20 times its constraint row's; from the head up otherwise; small
+    systems always from the tail."""
+    n, b = 9, d + 1
+    blk = _saddle_blocks(np.random.default_rng(5), n, b, 2, 2)
+    assert not sweep_from_tail(blk, n)
+    assert sweep_from_tail(blk, 3)
+    strong = blk.copy()
+    strong[n - 1, 2, :d, d] = 21.0 * np.abs(strong[n - 1, 2, d, :d]).max()
+    assert sweep_from_tail(strong, n)
+    pinned = blk.copy()
+    _pin(pinned, n - 1)
+    assert sweep_from_tail(pinned, n)

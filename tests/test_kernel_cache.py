@@ -80,6 +80,6 @@ def test_cache_in_numba_cache_dir_is_dropped_after_an_edit(tmp_path):
 
 def test_every_kernel_source_and_the_laws_are_guarded():
     names = {p.name for p in kernel_sources()}
-    assert {"step.py", "banded.py", "control.py", "threads.py", "cache.py"} <= names
+    assert {"step.py", "native.py", "control.py", "threads.py", "cache.py"} <= names
     assert "laws.py" in names
     assert all(cache_folder(p) is not None for p in kernel_sources())

@@ -22,7 +22,7 @@ LAYERS = [
     ("scene", ["filament.bundled", "filament.scene", "filament.flows"]),
     ("writers", ["filament.output.*", "filament.runs", "filament.progress"]),
     ("models", ["filament.reduced.*", "filament.engine", "filament.multi", "filament.simulation"]),
-    ("runs", ["filament.runner", "filament.convert"]),
+    ("runs", ["filament.runner", "filament.convert", "filament.warmup"]),
     ("studies", ["filament.studies.*", "filament.benchmarks.*"]),
     ("commands", ["filament.cli", "filament.bench", "filament"]),
 ]

@@ -164,33 +164,45 @@ def test_progress_without_terminal_ends_with_one_line_of_reason(monkeypatch):
     assert log.getvalue().strip().splitlines()[-1].startswith("t = 0.2258 s: all skeins depleted (")
 
 
-def test_the_compile_notice_reads_the_numba_cache(tmp_path):
-    """An empty numba cache (a fresh clone) means compiling; after one full-model run the
-    cache holds the kernels and nothing is announced.  The check only reads numba's index."""
-    from filament.engine import Filament
-    from filament.progress import kernels_need_compiling
-    from filament.scene import load_scene, with_settings
+def test_a_run_reports_its_compile_apart_from_its_wall_time(tmp_path):
+    """A full-model run warms its kernels up before its first step (compile, or load from
+    numba's cache) and reports that as compile_time_s; wall_time_s is the simulation's."""
+    import json
 
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "empty-numba-cache"))
-    probe = "from filament.progress import kernels_need_compiling as k; print(k('filament'), k('reduced'))"
-    r = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, timeout=120)
-    assert r.stdout.split() == ["True", "False"], r.stderr
-    scene = load_scene(REPO / "scenarios" / "paper" / "pinned_skein.toml")
-    Filament(with_settings(scene, {"model": "filament"})).advance(2)   # compiles or loads the cache
-    assert kernels_need_compiling("filament") is False
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "filament.cli", "run",
+                        str(REPO / "scenarios" / "paper" / "pinned_skein.toml"), "--model", "filament",
+                        "--set", "run.t_end=0.01", "--out", str(out)],
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["compile_time_s"] > 0.0 and summary["wall_time_s"] > 0.0
+    if "compiling kernels" in r.stderr:      # a cold cache: announced, with its duration
+        took = float(re.search(r"done in (\d+) s", r.stderr).group(1))
+        assert abs(took - summary["compile_time_s"]) <= 1.0
 
 
 def test_the_compile_notice_says_how_long_it_took(monkeypatch):
-    from filament.progress import Progress
+    """A warm-up longer than ANNOUNCE_AFTER_S is announced, with its duration; a short one
+    (numba's cache loaded) and a quiet run say nothing."""
+    import time
+
+    from filament import progress as P
 
     log = io.StringIO()
     monkeypatch.setattr(sys, "stderr", log)
-    p = Progress(0.3, compiling=True)
-    assert log.getvalue().startswith("compiling kernels (first run, ~")
+    monkeypatch.setattr(P, "ANNOUNCE_AFTER_S", 0.05)
+    p = P.Progress(0.3)
+    took = p.warm_up(lambda: time.sleep(0.3))
+    assert took >= 0.3
+    assert re.fullmatch(r"compiling kernels for this run \(numba, cached for the next\)\.\.\. "
+                        r"done in \d+ s\n", log.getvalue()), log.getvalue()
     p.update(0.1)
     p.close()
-    assert re.match(r"compiling kernels \(first run, ~\d+ s\)\.\.\. done in \d+ s\n", log.getvalue())
-    quiet = Progress(0.3, compiling=True, quiet=True)
-    quiet.update(0.1)
+    before = log.getvalue()
+    assert P.Progress(0.3).warm_up(lambda: None) < 0.05
+    assert log.getvalue() == before
+    quiet = P.Progress(0.3, quiet=True)
+    quiet.warm_up(lambda: time.sleep(0.2))
     quiet.close("all skeins depleted")
-    assert log.getvalue().count("compiling") == 1
+    assert log.getvalue() == before

@@ -9,11 +9,10 @@ load comes in bursts, so every case is profiled ``--rounds`` times, one round af
 the other, and each entry is its best).
 
 The phases are compiled into their caller, in the step as in these loops, so what is
-timed is the phase's own work, with no call in between.  The assembly's rows are also
-timed one by one (indented rows; they are part of ``assemble``).  The rows of nodes
-2 .. N-4 are assembled by ``solve_coupled`` as it eliminates them, so their cost is in
-that phase; ``assemble`` writes the others (the solve's loop writes them again before
-each solve, and the assembly's time is taken off).  The row ``remainder`` is what the
+timed is the phase's own work, with no call in between.  The rows that ``assemble``
+writes are the end rows; the solve builds the other rows as it sweeps
+(the compiled core), and it destroys the system, so its loop writes the end rows again
+before each solve and that time is taken off.  The row ``remainder`` is what the
 phases leave of the whole step: its bookkeeping (the BDF coefficients, the end slots,
 the loop's decisions, the stored thread), its one call (``solve_step``'s), and what a
 phase loses to the others' data in the caches, which a loop of one phase does not see
@@ -31,9 +30,7 @@ from ..engine import Filament
 from ..kernels import layout as KL
 from ..kernels import step as S
 from ..kernels.cache import drop_stale_caches, kernel_sources
-from ..kernels.constraint import constraint_rows
 from ..kernels.ends import end_row
-from ..kernels.motion import node_rows
 from ..laws import slenderness, thread_drag
 from .speed import bench_scene, best_cpu_seconds, machine
 
@@ -45,7 +42,7 @@ drop_stale_caches(kernel_sources() + [Path(__file__).resolve()], owners=[Path(__
 PHASES = ("extrapolate_with_history", "extrapolate_ends", "drag_coefficients", "geometry",
           "flow_at_shape", "frozen_coefficients", "assemble", "solve_coupled", "peel_speeds",
           "combine", "segment_extremes", "check_new_state", "commit")
-SUBPHASES = {"assemble": ("node_rows", "end_row", "constraint_rows")}
+SUBPHASES: dict[str, tuple[str, ...]] = {}
 
 
 # ---- one compiled loop per phase, with the arguments the step gives it; each returns a
@@ -100,46 +97,18 @@ def _frozen_coefficients(m, st, wk, iso, repeats):
 @njit(cache=True)
 def _assemble(m, st, wk, c0, eta, iso, anis, h, repeats):
     for _ in range(repeats):
-        S.assemble(m, st, wk, c0, eta, iso, anis, h, h, 0.0, 0.0, False)
-    return 0.0
-
-
-@njit(cache=True)
-def _node_rows(m, wk, c0, Ebar, iso, anis, h, first, last, repeats):
-    for _ in range(repeats):
-        node_rows(wk.seg, wk.tang, wk.stiff, wk.wstar, m.sigma, wk.hist, wk.u3, wk.blk, wk.rhs,
-                  c0, Ebar, iso, anis, h, wk.stencil, h, 0.0, 0.0, first, last)
-    return 0.0
-
-
-@njit(cache=True)
-def _end_row(st, wk, c0, Ebar, iso, anis, h, eta, repeats):
-    es = wk.ends
-    for _ in range(repeats):
-        for e in range(2):
-            end_row(e, int(es[KL.E_KIND + e]), wk.seg, wk.tang, wk.hist, wk.u3, st.pin, wk.blk,
-                    wk.rhs, c0, Ebar, iso, anis, h, eta, es[KL.E_ZETA + e], es[KL.E_TCORR + e],
-                    es[KL.E_KFREE + e])
-    return 0.0
-
-
-@njit(cache=True)
-def _constraint_rows(wk, N, h, repeats):
-    for _ in range(repeats):
-        constraint_rows(wk.seg, wk.blk, wk.rhs, h, h, 0.0, 0.0, 0, 0)
-        constraint_rows(wk.seg, wk.blk, wk.rhs, h, h, 0.0, 0.0, N - 1, N - 1)
+        S.assemble(m, st, wk, c0, eta, iso, anis, h, h, 0.0, 0.0)
     return 0.0
 
 
 @njit(cache=True)
 def _solve_coupled(m, st, wk, c0, eta, iso, anis, h, repeats):
-    """The solve, after the rows it does not build itself are written again (it
-    overwrites them): the assembly's own time is taken off by the caller."""
-    N = st.X.shape[0]
+    """The solve, after the system is assembled again (the solve destroys it): the
+    assembly's own time is taken off by the caller."""
     acc = 0.0
     for _ in range(repeats):
-        S.assemble(m, st, wk, c0, eta, iso, anis, h, h, 0.0, 0.0, False)
-        acc += S.solve_coupled(m, wk, st.code, N, c0, eta, iso, anis, h, h, 0.0, 0.0)
+        S.assemble(m, st, wk, c0, eta, iso, anis, h, h, 0.0, 0.0)
+        acc += S.solve_coupled(m, wk, st.code, c0, eta, iso, anis, h, h, 0.0, 0.0)
     return acc
 
 
@@ -197,12 +166,10 @@ def _phase_loops(f: Filament):
     delta = slenderness(par[KL.P_R], f.length)
     eta = thread_drag(par[KL.P_MU], delta)
     iso, anis = 1.0 + 2.0 * delta, 1.0 - 2.0 * delta
-    Ebar = par[KL.P_E] / eta
     c0 = 1.5 / dt
     # a step solved but not committed leaves the workspace as the phases find it
     S.solve_step(m, st, wk)
-    S.assemble(m, st, wk, c0, eta, iso, anis, h, h, 0.0, 0.0, False)
-    first, last = S.interior_rows(wk.blk, N)
+    S.assemble(m, st, wk, c0, eta, iso, anis, h, h, 0.0, 0.0)
     t = float(st.sc[KL.S_T])
     return {
         "extrapolate_with_history": lambda r: _extrapolate_with_history(st, wk, 1.0 / dt, r),
@@ -212,9 +179,6 @@ def _phase_loops(f: Filament):
         "flow_at_shape": lambda r: _flow_at_shape(m, wk, t, r),
         "frozen_coefficients": lambda r: _frozen_coefficients(m, st, wk, iso, r),
         "assemble": lambda r: _assemble(m, st, wk, c0, eta, iso, anis, h, r),
-        "node_rows": lambda r: _node_rows(m, wk, c0, Ebar, iso, anis, h, first, last, r),
-        "end_row": lambda r: _end_row(st, wk, c0, Ebar, iso, anis, h, eta, r),
-        "constraint_rows": lambda r: _constraint_rows(wk, N, h, r),
         "solve_coupled": lambda r: _solve_coupled(m, st, wk, c0, eta, iso, anis, h, r),
         "peel_speeds": lambda r: _peel_speeds(par, st, wk, eta, r),
         "combine": lambda r: _combine(st, wk, r),

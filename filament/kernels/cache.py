@@ -1,7 +1,7 @@
 """Keep numba's on-disk cache of the kernels consistent with their sources.
 
 numba invalidates a cached function only when the file that defines it changes.
-The step kernel inlines and links functions from other files (the banded solver,
+The step kernel inlines and links functions from other files (the assembly,
 the flows, the peel root, :mod:`filament.laws`), so after an edit of one of those the
 cached step would silently keep running the old code.  :func:`drop_stale_caches`
 records a digest of all kernel sources in every folder numba caches them in, and

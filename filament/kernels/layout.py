@@ -69,7 +69,7 @@ N_COLUMNS = 3
 
 Model = namedtuple("Model", "par fam fpar tpar W sigma")
 State = namedtuple("State", "X Xp Xpp tau taup V Vp lrem lremp lrempp sends sendsp code pin sc diag")
-Work = namedtuple("Work", "Xs inv pts3 u3 J3 seg tang stiff wstar hist blk rhs aug "
+Work = namedtuple("Work", "Xs inv pts3 u3 J3 seg tang stiff wstar hist blk rhs "
                           "Xnew tau_new Xdot wvel T_out end_out ends stencil "
                           "nl_x nl_t nl_f nl_fp nl_v nl_off nl_h "
                           "ot_u ot_prev ot_x ot_tgt ot_f ot_fp ot_w ot_sph ot_probe ot_probe_u ot_probe_prev")
@@ -130,7 +130,7 @@ def allocate_work(N: int, d: int, nonlocal_sbt: bool = False, others: bool = Fal
         J3=np.zeros((N, 3, 3)),
         seg=np.zeros((N, d)), tang=np.zeros((N, d)), stiff=np.zeros(N), wstar=np.zeros(N),
         hist=np.zeros((N, d)), blk=np.zeros((N, 5, b, b)), rhs=np.zeros((N, b, N_COLUMNS)),
-        aug=np.zeros((b, 3 * b + N_COLUMNS)), Xnew=np.zeros((N, d)), tau_new=np.zeros(N),
+        Xnew=np.zeros((N, d)), tau_new=np.zeros(N),
         Xdot=np.zeros((N, d)), wvel=np.zeros(N), T_out=np.zeros(N), end_out=np.zeros(4),
         ends=np.zeros(ENDS_SLOTS), stencil=np.zeros(5),
         nl_x=np.zeros((nn, 3)), nl_t=np.zeros((nn, 3)), nl_f=np.zeros((nn, 3)),

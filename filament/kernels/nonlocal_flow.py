@@ -28,7 +28,7 @@ from numba import njit
 
 from ..laws import slenderness, thread_drag
 from .layout import END_FREE, E_KIND, P_E, P_L0, P_MU, P_NL_REG, P_R, P_STORED, S_STEPS
-from .motion import bending_stencil
+from .native import bending_stencil
 from .nonlocal_sbt import nonlocal_operator, unit_tangents
 
 

@@ -9,9 +9,9 @@ t^(n+1), in one banded linear system per step (linearly implicit BDF2, "SBDF2"):
 2. the geometry of the extrapolated shape (segment directions, node tangents), the
    flow there, the BDF history, the frozen coefficients (:func:`geometry`,
    :func:`flow_at_shape`, :func:`history`, :func:`frozen_coefficients`);
-3. the motion rows (:mod:`.motion`), the end rows (:mod:`.ends`) and the
-   inextensibility rows (:mod:`.constraint`) (:func:`assemble`), solved
-   (:mod:`.banded`, :func:`solve_coupled`) for three right-hand sides: the solution is
+3. the end rows (:mod:`.ends`, :func:`assemble`), and the interior nodes' motion rows
+   and the inextensibility rows (the compiled core's ``core/rows.h``), solved
+   (:mod:`.native`, the compiled core; :func:`solve_coupled`) for three right-hand sides: the solution is
    affine in the two peel speeds;
 4. the peel speeds from the peel laws (:func:`peel_speeds`), the stored thread and
    depletion (:mod:`.skein`);
@@ -36,11 +36,9 @@ import math
 from numba import njit
 
 from ..laws import skein_radius, slenderness, sphere_drag, thread_drag
-from .banded import coupled_solve_assembling, interior_rows
 from .bdf import bdf_coefficients, bdf_update
 from .derivatives import (bdf_history, directions_and_tangents, first_nonfinite,
                           segment_extremes)
-from .constraint import constraint_rows
 from .ends import (end_row, end_tension_correction, end_tension_weights, free_end_stiffness,
                    is_sphere)
 from .flow import evaluate_flow_on
@@ -53,7 +51,7 @@ from .layout import (BAD_PEEL, BAD_POSITION, BAD_STEP, BAD_TENSION, D_BADNODE, D
                      E_C0, E_DEPL, E_ETA, E_FIRST, E_HA, E_HB, E_HNEW, E_KFREE, E_KIND, E_LNEXT,
                      E_MEXP, E_NEXPL, E_PEEL, E_PRESCRIBED, E_R, E_SEGMAX, E_SEGMIN, E_TCORR,
                      E_TDEP, E_V, E_VEXPL, E_VFIX, E_VSTAR, E_W, E_ZETA, N_ENDS)
-from .motion import node_rows
+from .native import step_solve
 from .interactions import add_other_threads_flow
 from .nonlocal_flow import add_nonlocal_flow
 from .sphere_flow import add_sphere_flows
@@ -153,14 +151,12 @@ def _flow_at_shape(par, fam, fpar, tpar, Xs, pts3, u3, J3, t):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _swap_columns(rhs, skip_first, skip_last):
-    """Exchange the tail's and the head's peel-speed columns of the right-hand side, in
-    the rows outside ``skip_first .. skip_last``."""
+def _swap_end_columns(rhs):
+    """Exchange the tail's and the head's peel-speed columns of the end rows (the motion
+    rows of nodes 0 and N-1; the solve builds the others with them exchanged)."""
     n, b, _ = rhs.shape
-    for i in range(n):
-        if skip_first <= i <= skip_last:
-            continue
-        for r in range(b):
+    for i in (0, n - 1):
+        for r in range(b - 1):
             tmp = rhs[i, r, 1]
             rhs[i, r, 1] = rhs[i, r, 2]
             rhs[i, r, 2] = tmp
@@ -303,8 +299,8 @@ def solve_step(model, st, wk):
             # the other threads' flow at this thread's nodes, explicit (kernels/interactions.py)
             add_other_threads_flow(model, st, wk)
         # ---- 3. the coupled system, solved for the peel speeds' three columns
-        assemble(model, st, wk, c0, eta, iso, anis, h_op, h_c, h_t, h_h, False)
-        smallest = solve_coupled(model, wk, st.code, N, c0, eta, iso, anis, h_op, h_c, h_t, h_h)
+        assemble(model, st, wk, c0, eta, iso, anis, h_op, h_c, h_t, h_h)
+        smallest = solve_coupled(model, wk, st.code, c0, eta, iso, anis, h_op, h_c, h_t, h_h)
         st.diag[D_PIVOT] = smallest
         if smallest == 0.0:
             return ST_SINGULAR
@@ -472,59 +468,46 @@ def _frozen_coefficients(sigma, tau, taup, stiff, wstar, es, first, ea, eb, iso,
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def assemble(model, st, wk, c0, eta, iso, anis, h_op, h_c, h_t, h_h, interior=True):
-    """The rows of the coupled system into ``wk.blk`` / ``wk.rhs``: motion rows of the
-    interior nodes with their blocks' inextensibility rows, the two end rows and the
-    end blocks' inextensibility rows.  ``interior=False`` leaves out the rows that
-    :func:`solve_coupled` assembles as it eliminates them (:func:`.banded.interior_rows`)."""
-    _assemble(model.par, model.sigma, st.pin, wk.seg, wk.tang, wk.stiff, wk.wstar, wk.hist, wk.u3,
-              wk.blk, wk.rhs, wk.stencil, wk.ends, c0, eta, iso, anis, h_op, h_c, h_t, h_h, interior)
+def assemble(model, st, wk, c0, eta, iso, anis, h_op, h_c, h_t, h_h):
+    """The end rows of the coupled system (the motion rows of nodes 0 and N-1) into
+    ``wk.blk`` / ``wk.rhs``; the interior nodes' rows and the inextensibility rows are
+    built by the solve (:func:`solve_coupled`)."""
+    _assemble(st.pin, wk.seg, wk.tang, wk.hist, wk.u3, wk.blk, wk.rhs, wk.ends, model.par[P_E],
+              c0, eta, iso, anis, h_op)
 
 
 @njit(cache=True, error_model="numpy")
-def _assemble(par, sigma, pin, seg, tang, stiff, wstar, hist, u3, blk, rhs, stencil, es, c0, eta,
-              iso, anis, h_op, h_c, h_t, h_h, interior):
-    Ebar = par[P_E] / eta
-    N = blk.shape[0]
-    # the end rows first: which rows the solve builds itself depends on the head's
-    constraint_rows(seg, blk, rhs, h_op, h_c, h_t, h_h, 0, 0)
-    constraint_rows(seg, blk, rhs, h_op, h_c, h_t, h_h, N - 1, N - 1)
+def _assemble(pin, seg, tang, hist, u3, blk, rhs, es, E, c0, eta, iso, anis, h_op):
+    Ebar = E / eta
     for e in range(2):
         end_row(e, int(es[E_KIND + e]), seg, tang, hist, u3, pin, blk, rhs, c0, Ebar, iso, anis,
                 h_op, eta, es[E_ZETA + e], es[E_TCORR + e], es[E_KFREE + e])
-    skip_first, skip_last = (1, 0) if interior else interior_rows(blk, N)
-    node_rows(seg, tang, stiff, wstar, sigma, hist, u3, blk, rhs, c0, Ebar, iso, anis, h_op, stencil,
-              h_c, h_t, h_h, skip_first, skip_last)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def solve_coupled(model, wk, code, N, c0, eta, iso, anis, h_op, h_c, h_t, h_h):
-    """Solve the system in place, one right-hand-side column per peeling end besides
-    the particular one; returns the smallest relative pivot (0: singular).  The rows
-    of :func:`.banded.interior_rows` are assembled by the solve as it reaches them
-    (:func:`assemble` with ``interior=False`` writes the others); the arguments are
-    :func:`assemble`'s.  Where the head alone peels its column is solved, and left, in
+def solve_coupled(model, wk, code, c0, eta, iso, anis, h_op, h_c, h_t, h_h):
+    """Build the interior rows and the inextensibility rows and solve the system in place
+    (:func:`.native.step_solve`), one right-hand-side column per peeling end besides the
+    particular one; the arguments are :func:`assemble`'s.  Returns the smallest relative
+    pivot (0: singular).  Where the head alone peels its column is solved, and left, in
     slot 1 (:func:`peel_columns`)."""
     return _solve_coupled(model.par, model.sigma, wk.seg, wk.tang, wk.stiff, wk.wstar, wk.hist,
-                          wk.u3, wk.blk, wk.rhs, code, N, c0, eta, iso, anis, h_op, h_c, h_t, h_h)
+                          wk.u3, wk.blk, wk.rhs, code, c0, eta, iso, anis, h_op, h_c, h_t, h_h)
 
 
 @njit(cache=True, error_model="numpy")
-def _solve_coupled(par, sigma, seg, tang, stiff, wstar, hist, u3, blk, rhs, code, N, c0, eta, iso,
+def _solve_coupled(par, sigma, seg, tang, stiff, wstar, hist, u3, blk, rhs, code, c0, eta, iso,
                    anis, h_op, h_c, h_t, h_h):
-    # one skein (the usual case) solves the head's column in the tail's slot, and
-    # leaves it there; the rows built in the sweep take it there themselves
     ncol = 1 + int(is_skein(code[0])) + int(is_skein(code[1]))
+    # one skein, at the head (the usual case): its column is solved in slot 1
     swap = peel_columns(code)[1] == 1
     if swap:
-        first, last = interior_rows(blk, N)
-        _swap_columns(rhs, first, last)
-    E = par[P_E]
+        _swap_end_columns(rhs)
     ih = 1.0 / h_op
     ih2 = ih * ih
-    rows = (seg, tang, stiff, wstar, sigma, hist, u3, c0,
-            E / eta * ih2 * ih2, iso, anis, ih, ih2, 0.5 * ih, h_c, h_t, h_h, swap)
-    return coupled_solve_assembling(blk, rhs, N, ncol, 2 if E > 0.0 else 1, rows)
+    q = par[P_E] / eta * ih2 * ih2
+    return step_solve(blk, rhs, ncol, seg, tang, stiff, wstar, sigma, hist, u3, c0, q, iso, anis,
+                      h_op, h_c, h_t, h_h, swap)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
