@@ -29,6 +29,7 @@ def __getattr__(name):
     if name == "run_scene":
         from .runner import run_scene
 
+        globals()["run_scene"] = run_scene   # resolved once, then an attribute like the others
         return run_scene
     try:
         return importlib.import_module(f".{name}", __name__)

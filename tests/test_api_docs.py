@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import importlib.util
+import subprocess
 import sys
 from pathlib import Path
 
@@ -31,3 +32,17 @@ def test_a_docstring_problem_fails_the_build(tmp_path, monkeypatch):
     problems = api_build.build(tmp_path / "html", ["broken_api_example"])
     sys.modules.pop("broken_api_example", None)
     assert problems and "NoSuchType" in " ".join(problems)
+
+
+def test_without_pdoc_the_build_says_which_extra_in_one_line(tmp_path):
+    """pdoc missing (hidden from the import system): one line naming the extra, exit 2."""
+    script = REPO / "docs" / "api" / "build.py"
+    hide_pdoc = ("import runpy, sys; sys.modules['pdoc'] = None; "
+                 f"sys.argv = [{str(script)!r}, {str(tmp_path / 'html')!r}]; "
+                 f"runpy.run_path({str(script)!r}, run_name='__main__')")
+    r = subprocess.run([sys.executable, "-c", hide_pdoc], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stderr
+    assert r.stdout == ""
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and ".[docs]" in lines[0] and "pdoc" in lines[0], r.stderr
+    assert not (tmp_path / "html").exists()

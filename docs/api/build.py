@@ -2,6 +2,9 @@
 
     python docs/api/build.py [OUT]      # default OUT: docs/api/html (not committed)
 
+It needs pdoc, from the ``docs`` extra (``pip install -e ".[docs]"``); without it the
+script says so in one line and exits with status 2.
+
 Every module of the package is documented (found by walking the package, so a new
 module is included without editing this file). pdoc reports problems it finds
 (a docstring it cannot parse, an annotation it cannot evaluate, a module that
@@ -24,6 +27,8 @@ def modules() -> list[str]:
     (``filament`` itself has ``__all__``, which would hide them)."""
     import filament
 
+    for name in filament.__all__:   # names loaded on first use (run_scene) become attributes
+        getattr(filament, name)
     return ["filament"] + sorted(info.name for info in pkgutil.iter_modules(filament.__path__, "filament."))
 
 
@@ -59,8 +64,19 @@ def build(out: Path, names: list[str] | None = None) -> list[str]:
             if "pdoc" in (w.filename or "") or issubclass(w.category, UserWarning)]
 
 
+#: the one line printed when pdoc is not installed
+NO_PDOC = 'error: the API reference needs pdoc, from the docs extra: pip install -e ".[docs]"'
+
+
 def main(argv: list[str]) -> int:
     out = Path(argv[0]) if argv else HERE / "html"
+    try:
+        import pdoc  # noqa: F401
+    except ImportError as exc:
+        if exc.name != "pdoc":
+            raise
+        print(NO_PDOC, file=sys.stderr)
+        return 2
     problems = build(out)
     for p in problems:
         print(f"warning: {p}", file=sys.stderr)

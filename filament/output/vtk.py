@@ -41,7 +41,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["FrameSeries", "ThreadFrameSeries", "open_frame_series", "write_vtp", "write_vti", "write_flow_grid",
+__all__ = ["FrameSeries", "ThreadFrameSeries", "write_vtp", "write_vti", "write_flow_grid",
            "read_pvd", "sphere_mesh", "PARTS", "PART_NAMES", "read_vtm"]
 
 #: part number in frames.pvd -> file prefix
