@@ -337,6 +337,8 @@ def run_folder_cases() -> list[tuple[str, str]]:
                 ("`research angle` where the flow does not stretch at the pivot",
                  ["research", "angle", cellular, "--pivot", "head", "--out", "angles", "--set",
                   "thread.head_at=[5e-4, 5e-4, 0]"]),
+                ("`research angle --angles` (degrees or radians? the unit goes in the name)",
+                 ["research", "angle", cellular, "--angles", "0,15,30", "--out", "angles"]),
             ]
             for what, argv in cases:
                 rows.append((what, _message(argv)))

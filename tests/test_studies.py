@@ -37,7 +37,7 @@ def test_principal_stretching_direction():
 
 def test_shear_angle_study_measures_against_the_stretching_direction(tmp_path, capsys):
     out = tmp_path / "shear"
-    code = main(["research", "angle", str(SHEAR), "--angles", "60,120deg", "--pivot", "mid", "--out",
+    code = main(["research", "angle", str(SHEAR), "--angles-deg", "60,120", "--pivot", "mid", "--out",
                  str(out), "--jobs", "1", "--quiet", "--set", "run.t_end=0.3"])
     assert code == 0, capsys.readouterr().err
     with open(out / "angle.csv") as fh:
@@ -59,7 +59,7 @@ def test_shear_angle_study_measures_against_the_stretching_direction(tmp_path, c
 def test_angle_study_refuses_a_flow_that_does_not_stretch_at_the_pivot(tmp_path, capsys):
     k = load_scene(CELLULAR).flow.wavenumber
     c = math.pi / 2 / k
-    code = main(["research", "angle", str(CELLULAR), "--angles", "0,30", "--pivot", "head",
+    code = main(["research", "angle", str(CELLULAR), "--angles-deg", "0,30", "--pivot", "head",
                  "--out", str(tmp_path / "c"), "--quiet", "--set", f"thread.head_at=[{c!r}, {c!r}, 0.0]"])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1
@@ -74,12 +74,28 @@ def test_no_empty_figure(tmp_path):
     assert not (tmp_path / "a.png").exists()
 
 
-def test_research_angles_keep_degrees_and_accept_units():
+def test_research_angles_are_degrees_by_name():
     from filament.studies.research import _angles
-    assert _angles("--angles", "0,15,90") == [0.0, 15.0, 90.0]
-    assert _angles("--angles", "0.5rad, 30deg") == pytest.approx([math.degrees(0.5), 30.0])
-    with pytest.raises(SceneError, match="^--angles must be a number in radians or a string"):
-        _angles("--angles", "ten")
+    assert _angles("--angles-deg", "0,15,90") == [0.0, 15.0, 90.0]
+    assert _angles("--angles-deg", " 0.5, -30 ,") == [0.5, -30.0]
+    for bad in ("ten", "0.5rad", "30deg", "nan", ","):
+        with pytest.raises(SceneError, match="^--angles-deg .*degrees"):
+            _angles("--angles-deg", bad)
+
+
+def test_research_angle_help_gives_the_unit_and_refuses_an_option_without_it(tmp_path, capsys):
+    """--angles-deg says degrees (and that thread.angle is radians); --angles, which argparse
+    would otherwise take as an abbreviation of --angles-deg, is refused in one line."""
+    assert main(["research", "angle", "--help"]) == 0
+    help_text = " ".join(capsys.readouterr().out.split())
+    assert "--angles-deg DEGREES" in help_text and "in DEGREES" in help_text
+    assert "thread.angle=... is in radians" in help_text
+    out = tmp_path / "a"
+    assert main(["research", "angle", str(SHEAR), "--angles", "0,15,30", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("error: --angles has no unit in its name")
+    assert "--angles-deg" in err and "radians" in err
+    assert not out.exists()
 
 
 def test_turned_angles_stay_within_a_turn():
@@ -93,7 +109,7 @@ def test_research_result_folder_needs_force(tmp_path, capsys):
     out = tmp_path / "r"
     out.mkdir()
     (out / "angle.csv").write_text("stale\n")
-    argv = ["research", "angle", str(SHEAR), "--angles", "60", "--out", str(out), "--jobs", "1",
+    argv = ["research", "angle", str(SHEAR), "--angles-deg", "60", "--out", str(out), "--jobs", "1",
             "--quiet", "--set", "run.t_end=0.02"]
     assert main(argv) == 2
     assert "already holds results (angle.csv)" in capsys.readouterr().err

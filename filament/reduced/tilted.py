@@ -352,15 +352,17 @@ def main(argv=None) -> int:
     from .cases import free_skein_thread
     from .times import unravel_times
 
-    p = argparse.ArgumentParser(prog="python -m filament.reduced.tilted", description=main.__doc__)
-    p.add_argument("--angles", default="0,15,30,45,60,75,89", help="degrees from the stretching axis")
+    p = argparse.ArgumentParser(prog="python -m filament.reduced.tilted", description=main.__doc__,
+                                allow_abbrev=False)
+    p.add_argument("--angles-deg", default="0,15,30,45,60,75,89", metavar="DEGREES",
+                   help="initial angles from the stretching axis, in DEGREES, comma-separated")
     p.add_argument("--P", type=float, default=10.0)
     p.add_argument("--m", type=float, default=0.5)
     args = p.parse_args(argv)
     base = free_skein_thread(args.P, args.m)
     aligned = unravel_times(base)
     print(f"{'angle':>6} {'t50 (s)':>12} {'t_dep (s)':>12} {'t50 delay (ms)':>15} {'ln(sec)/lambda (ms)':>20}")
-    for deg in (float(a) for a in args.angles.split(",")):
+    for deg in (float(a) for a in args.angles_deg.split(",")):
         t = tilted_times(tilted_case(base, math.radians(deg)))
         fmt = lambda v: "never" if v is None else f"{v:.9f}"  # noqa: E731
         delay = "-" if t.t50 is None else f"{1e3 * (t.t50 - aligned.t50):.3f}"

@@ -2,14 +2,15 @@
 
 ::
 
-    filament research angle SCENE --angles 0,15,30,45,60,75,90 --out DIR [--jobs 2] [--force]
+    filament research angle SCENE --angles-deg 0,15,30,45,60,75,90 --out DIR [--jobs 2] [--force]
     filament research forceratio SCENE --P 0.1:100:8 --out DIR [--jobs 2] [--force]
 
 ``angle`` runs the full filament model with the thread starting at each angle and puts
 next to it the reduced model of the same scene turned to angle 0 (SPEC section 2), when
-the scene maps to one of the reduced cases.  ``--angles`` are degrees when a value has
-no unit (the CSV column is ``angle_deg``); a value may carry one,
-``0.5rad`` or ``30deg``.  They are measured from the scene's alignment axis
+the scene maps to one of the reduced cases.  ``--angles-deg`` are degrees (the CSV column
+is ``angle_deg``), while a scene's ``thread.angle`` (and ``--set thread.angle=...``) is in
+radians; an option without the unit in its name (``--angles``) is refused.  The angles
+are measured from the scene's alignment axis
 (:func:`alignment_axis`): the flow direction (uniform, suction), the stretching axis
 (extension), or, in flows without a fixed stretching axis (shear, linear, profile,
 cellular), the principal stretching direction of the strain rate at the pivot; there
@@ -350,9 +351,7 @@ def _plot(path: Path, rows: list[dict], xkey: str, xlabel: str, title: str, log:
 
 # --------------------------------------------------------------------------- CLI
 def _angles(name: str, text: str) -> list[float]:
-    """``--angles``: degrees when a value has no unit; ``0.5rad``, ``30deg`` with one."""
-    from ..scene import parse_angle
-
+    """``--angles-deg``: comma-separated numbers, in degrees (the unit is in the name)."""
     out = []
     for item in (v.strip() for v in text.split(",")):
         if not item:
@@ -360,14 +359,18 @@ def _angles(name: str, text: str) -> list[float]:
         try:
             v = float(item)
         except ValueError:
-            out.append(math.degrees(parse_angle(name, item)))
-            continue
+            raise SceneError(name, f"takes numbers in degrees, comma-separated (0,15,30), got {item!r}") from None
         if not math.isfinite(v):
-            raise SceneError(name, f"must be finite angles, got {item!r}")
+            raise SceneError(name, f"must be finite angles in degrees, got {item!r}")
         out.append(v)
     if not out:
-        raise SceneError(name, f"must be a non-empty list of angles, got {text!r}")
+        raise SceneError(name, f"must be a non-empty list of angles in degrees, got {text!r}")
     return out
+
+
+#: the refusal of ``--angles``, whose unit a reader would have to guess
+ANGLES_WITHOUT_UNIT = ("has no unit in its name: give degrees with --angles-deg (e.g. --angles-deg 0,15,30); "
+                       "a scene's thread.angle, and --set thread.angle=..., is in radians")
 
 def _list(name: str, text: str) -> list[float]:
     try:
@@ -394,8 +397,10 @@ def add_arguments(p) -> None:
     sub = p.add_subparsers(dest="study", required=True)
     a = sub.add_parser("angle", help="t50/t_dep vs the initial angle to the flow axis")
     a.add_argument("scene")
-    a.add_argument("--angles", default="0,15,30,45,60,75,90",
-                   help="angles from the alignment axis: degrees without a unit, or 0.5rad, 30deg")
+    a.add_argument("--angles-deg", default="0,15,30,45,60,75,90", metavar="DEGREES",
+                   help="initial angles from the alignment axis, in DEGREES, comma-separated "
+                        "(default %(default)s); note that --set thread.angle=... is in radians")
+    a.add_argument("--angles", help="refused (the unit is unclear): use --angles-deg")
     a.add_argument("--pivot", default="auto", choices=("auto", "head", "tail", "mid"))
     f = sub.add_parser("forceratio", help="t50/t_dep vs the force ratio P")
     f.add_argument("scene")
@@ -423,6 +428,8 @@ def add_arguments(p) -> None:
 
 
 def main(args) -> int:
+    if getattr(args, "angles", None) is not None:
+        raise SceneError("--angles", ANGLES_WITHOUT_UNIT)
     if args.study == "hydrodynamics":
         from .hydro_study import main as hydro_main
         return hydro_main(args)
@@ -437,7 +444,7 @@ def main(args) -> int:
         print(f"{scene.name}: {info['status']} at t = {info['t_final']:.4g} s, {info['wall_s']:.1f} s wall -> {args.out}")
         return 0
     if args.study == "angle":
-        rows = angle_study(scene, _angles("--angles", args.angles), args.out, pivot=args.pivot,
+        rows = angle_study(scene, _angles("--angles-deg", args.angles_deg), args.out, pivot=args.pivot,
                            jobs=args.jobs, quiet=args.quiet, force=args.force)
         key, name = "angle_deg", "angle"
     else:
@@ -465,7 +472,7 @@ def shape_figure(scene: Scene, times: list[float], path: str | Path, title: str 
     that drifts along the stretching axis of a strain flow, where absolute positions grow
     like exp(lambda t)).
 
-    Regenerates docs/figures/curved_<scene>.png (``python3 -m filament.research figure SCENE``).
+    Regenerates docs/figures/curved_<scene>.png (``filament research figure SCENE``).
     """
     from ..engine import Filament
 
