@@ -24,7 +24,7 @@ COMMANDS = {
                  "processes or on Dask"),
     "bench": ("filament.bench", "benchmarks: speed, profile, accuracy, convergence, reduced, frames, startup, stability"),
     "render": ("filament.output.render", "render a run directory to PNG/GIF/MP4 (pyvista)"),
-    "figures": ("filament.studies.figures", "regenerate the figures and tables in docs/"),
+    "figures": ("filament.studies.figures", "the paper's figures and P_min table (into ./figures, or --out)"),
     "convert": ("filament.convert", "convert the frames of a finished run to XDMF + HDF5 or to .vtu"),
     "scenes": ("filament.bundled", "list, locate or copy the bundled scenes and the ParaView script"),
     "research": ("filament.studies.research", "curved threads: t50 versus initial angle or force ratio, "

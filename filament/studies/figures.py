@@ -1,6 +1,7 @@
 """``filament figures paper``: regenerate the paper's reduced-model figures and tables.
 
-Writes into ``--out`` (default ``docs/figures``):
+Writes into ``--out`` (default ``figures`` under the current folder, like every other
+command's output; the repository's own figures are made with ``--out docs/figures``):
 
 * ``paper_<case>.png`` for the four cases of the paper's section "Thread cell in
   one-dimensional flow": the case variable ``L(t)`` (``L1`` for two_skeins), its kinematic
@@ -10,8 +11,10 @@ Writes into ``--out`` (default ``docs/figures``):
 * ``paper_depletiontime_all.png``: Fig. depletiontime_all, t50 versus P for
   m in {0, 1/4, 1/3, 1/2, 3/4, 1}, cases A-D, with the 0.4 s line; the grid is computed
   by adaptive quadrature in ``--jobs`` processes with a progress bar;
-* the P_min table (smallest P with t50 <= 0.4 s), printed and, with ``--doc``, written
-  between the ``<!-- pmin:begin -->`` / ``<!-- pmin:end -->`` markers of that file.
+* the P_min table (smallest P with t50 <= 0.4 s), printed and, only with ``--doc FILE``,
+  written between the ``<!-- pmin:begin -->`` / ``<!-- pmin:end -->`` markers of FILE
+  (``--doc docs/reduced.md`` for the repository's page).  A FILE without both markers is
+  refused before any work (exit 2).
 """
 from __future__ import annotations
 
@@ -23,24 +26,23 @@ from pathlib import Path
 import numpy as np
 
 from ..bundled import bundled_root
+from ..errors import SceneError
 
-REPO = Path(__file__).resolve().parents[2]
 SCENES = bundled_root() / "scenarios" / "paper"
-#: in a checkout the figures and the P_min table go into docs/; from an installed
-#: package into ./figures, and no document is edited
-IN_CHECKOUT = (REPO / "docs" / "reduced.md").is_file()
+#: the markers of the P_min table in the file given to ``--doc``
+PMIN_BEGIN, PMIN_END = "<!-- pmin:begin -->", "<!-- pmin:end -->"
 LETTERS = "ABCD"
 CASE_FILES = {"A": "pinned_thread", "B": "pinned_skein", "C": "free_skein_thread", "D": "two_skeins"}
 
 
 def add_arguments(p) -> None:
     p.add_argument("what", choices=("paper",), help="which set of figures")
-    p.add_argument("--out", default=str(REPO / "docs" / "figures") if IN_CHECKOUT else "figures",
-                   help="folder for the PNGs (default: docs/figures in a checkout, else ./figures)")
+    p.add_argument("--out", default="figures",
+                   help="folder for the PNGs, under the current folder (default: %(default)s)")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="processes for the t50 grid")
-    p.add_argument("--doc", default=str(REPO / "docs" / "reduced.md") if IN_CHECKOUT else "",
-                   help="markdown file whose P_min table is replaced ('' to skip; default: "
-                        "docs/reduced.md in a checkout, else none)")
+    p.add_argument("--doc", metavar="FILE", default=None,
+                   help=f"also write the P_min table into this markdown file, between its "
+                        f"{PMIN_BEGIN} and {PMIN_END} lines (default: no file is edited)")
     p.add_argument("--no-grid", action="store_true",
                    help="only the case and suction figures (seconds): no t50 grid, no P_min table")
     p.add_argument("--quiet", action="store_true")
@@ -236,20 +238,32 @@ def plot_depletiontime_all(grid: np.ndarray, out: Path) -> Path:
     return path
 
 
-def _replace_block(doc: Path, table: str) -> bool:
-    if not doc.is_file():
-        return False
-    text = doc.read_text(encoding="utf-8")
-    a, b = "<!-- pmin:begin -->", "<!-- pmin:end -->"
-    if a not in text or b not in text:
-        return False
-    head, rest = text.split(a, 1)
-    _, tail = rest.split(b, 1)
-    doc.write_text(head + a + "\n" + table + "\n" + b + tail, encoding="utf-8")
-    return True
+def check_doc(doc: Path) -> str:
+    """The text of the ``--doc`` file, refused (SceneError) unless it holds both markers."""
+    try:
+        text = doc.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SceneError("--doc", f"must be a readable markdown file, got {str(doc)!r} "
+                                  f"({getattr(exc, 'strerror', None) or exc})") from None
+    if PMIN_BEGIN not in text or PMIN_END not in text.split(PMIN_BEGIN, 1)[1]:
+        raise SceneError("--doc", f"must hold a {PMIN_BEGIN} line and a {PMIN_END} line after it, "
+                                  f"between which the table goes; {str(doc)!r} does not")
+    return text
+
+
+def _replace_block(doc: Path, table: str) -> None:
+    head, rest = check_doc(doc).split(PMIN_BEGIN, 1)
+    _, tail = rest.split(PMIN_END, 1)
+    doc.write_text(head + PMIN_BEGIN + "\n" + table + "\n" + PMIN_END + tail, encoding="utf-8")
 
 
 def main(args) -> int:
+    if args.jobs < 1:
+        raise SceneError("--jobs", f"must be at least 1, got {args.jobs}")
+    if args.doc is not None:
+        if args.no_grid:
+            raise SceneError("--doc", "needs the t50 grid, which --no-grid leaves out")
+        check_doc(Path(args.doc))   # refused before any work
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     paths = [plot_case(k, out) for k in LETTERS]
@@ -263,7 +277,8 @@ def main(args) -> int:
     table, _ = pmin_table(grid)
     print("P_min (smallest P with t50 <= 0.4 s; bisection, first grid point in brackets):")
     print(table)
-    if args.doc and _replace_block(Path(args.doc), table):
+    if args.doc is not None:
+        _replace_block(Path(args.doc), table)
         print(f"table written to {args.doc}")
     for p in paths:
         print(f"wrote {p}")
