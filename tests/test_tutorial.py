@@ -1,14 +1,19 @@
-"""docs/tutorial.md runs as written after the README's set-up, and says what it prints.
+"""The README's set-up command, its short tour and docs/tutorial.md run as written, in
+that order, in one folder, and the tutorial says what its commands print.
 
-The tutorial's commands are the lines of its ``sh`` blocks; a line starting with ``#``
-under a command is what the command printed: ``...`` stands for what changes from
-machine to machine (wall times), every other piece must appear in the command's output,
-and ``# exit status N: ...`` says the command exits with N (otherwise 0).  They run in
-one shell, in order, in a folder that looks like a fresh clone (the repository's scenes
-and ``viz/``, a ``.venv`` that is the running interpreter's), after the ``filament``
-command of the README's first set-up line, so a folder the README writes that a
-tutorial command also writes is caught.  The ParaView command runs only where
-pvbatch and xvfb-run are installed (CI installs them).
+The commands are the lines of the ``sh`` code blocks: the README's "A short tour" block
+and every ``sh`` block of the tutorial.  A comment on a command's own line ending in
+``# exit status N: ...`` (the tour), or a line ``# exit status N: ...`` under it (the
+tutorial), says the command exits with N; otherwise it must exit 0.  In the tutorial a
+line starting with ``#`` under a command is what the command printed: ``...`` stands for
+what changes from machine to machine (wall times), every other piece must appear in the
+command's output.  They run in one shell, in order, in a fresh folder that looks like a
+clone (the repository's ``scenarios/`` and ``viz/``, a ``.venv`` that is the running
+interpreter's), after the ``filament`` command of the README's first set-up line, so a
+folder written twice (the second time refused, exit 2) is caught.  The ParaView
+commands run only where pvbatch and xvfb-run are installed (CI installs them).  The
+wall time of every command is printed (``pytest -s``): docs/tutorial.md's table of times
+comes from it.
 """
 from __future__ import annotations
 
@@ -31,6 +36,15 @@ def sh_blocks(text: str) -> list[list[str]]:
     return [b.strip("\n").splitlines() for b in re.findall(r"^```sh\n(.*?)^```", text, re.S | re.M)]
 
 
+#: a command's own comment saying it is meant to fail: ``cmd   # exit status 2: why``
+_TRAILING_STATUS = re.compile(r"\s#\s*exit status (\d+)\b")
+
+
+def _command(line: str) -> dict:
+    m = _TRAILING_STATUS.search(line)
+    return {"command": line.strip(), "status": int(m.group(1)) if m else 0, "pieces": []}
+
+
 def tutorial_commands(text: str) -> list[dict]:
     """Commands of the ```sh blocks, each with the status and output pieces shown under it."""
     cmds = []
@@ -47,8 +61,21 @@ def tutorial_commands(text: str) -> list[dict]:
                     shown = m.group(2)
                 cmds[-1]["pieces"] += [p.strip() for p in shown.split("...") if p.strip()]
             else:
-                cmds.append({"command": line.strip(), "status": 0, "pieces": []})
+                cmds.append(_command(line))
     return cmds
+
+
+def section(text: str, heading: str) -> str:
+    """The text of the markdown section ``## heading`` (up to the next ``## ``)."""
+    m = re.search(rf"^## {re.escape(heading)}\n(.*?)(?=^## |\Z)", text, re.S | re.M)
+    assert m, f"no section '## {heading}'"
+    return m.group(1)
+
+
+def tour_commands(readme: str) -> list[dict]:
+    """The commands of the README's "A short tour" (its one ```sh block)."""
+    (block,) = sh_blocks(section(readme, "A short tour"))
+    return [_command(line) for line in block if line.strip() and not line.startswith("#")]
 
 
 def readme_run_commands(text: str) -> list[str]:
@@ -80,24 +107,28 @@ def _fresh_clone_like(root: Path) -> None:
     (bin_ / "filament").chmod(0o755)
 
 
-def _run_in_one_shell(commands: list[str], cwd: Path, timeout: float) -> list[tuple[int, str]]:
+def _run_in_one_shell(commands: list[str], cwd: Path, timeout: float) -> list[tuple[int, str, float]]:
+    """Each command's exit status, output and wall time (s), the commands run in order in one
+    bash (so ``. .venv/bin/activate`` holds for the ones after it)."""
     script = ["exec 2>&1"]
     for c in commands:
         if c.startswith("xvfb-run"):
             # pvbatch aborting (SIGABRT, 134) in its OpenGL start-up while other X servers
             # start on the machine: one retry for that crash only (as in test_paraview)
             c = f"{c}; s=$?; if [ $s -eq 134 ]; then {c}; else (exit $s); fi"
-        script += [c, f'echo "{MARK} $?"']
+        script += ["t0=$(date +%s.%N)", c, f's=$?; echo "{MARK} $s $t0 $(date +%s.%N)"']
     env = {k: v for k, v in os.environ.items() if not k.startswith(("VIRTUAL_ENV", "PYTHONPATH"))}
     env["PATH"] = "/usr/local/bin:/usr/bin:/bin"   # `filament` only through the venv, as for a reader
+    env["MPLBACKEND"] = "Agg"
     r = subprocess.run(["bash", "-c", "\n".join(script)], cwd=cwd, env=env, capture_output=True,
                        text=True, timeout=timeout, stdin=subprocess.DEVNULL)
     results, out = [], r.stdout
     for _ in commands:
         before, sep, rest = out.partition(MARK)
         assert sep, f"the shell stopped early; output so far:\n{r.stdout[-3000:]}"
-        status, _, out = rest.partition("\n")
-        results.append((int(status), before))
+        marks, _, out = rest.partition("\n")
+        status, t0, t1 = marks.split()
+        results.append((int(status), before, float(t1) - float(t0)))
     return results
 
 
@@ -108,26 +139,63 @@ def test_the_parser_reads_commands_status_and_output():
         {"command": "b", "status": 2, "pieces": ["error: b"]}]
 
 
-@pytest.mark.slow
-def test_every_tutorial_command_runs_as_written(tmp_path):
-    tutorial = tutorial_commands((REPO / "docs" / "tutorial.md").read_text())
-    readme = readme_run_commands((REPO / "README.md").read_text())
-    assert readme and len(tutorial) >= 10
-    assert tutorial[0]["command"] == ". .venv/bin/activate"
-    have_paraview = shutil.which("pvbatch") and shutil.which("xvfb-run")
-    todo = [c for c in tutorial if have_paraview or not c["command"].startswith("xvfb-run")]
+def test_the_tour_parser_reads_its_block_and_the_marked_failures():
+    readme = ("# x\n\n## Set-up\n\n```\nnot this\n```\n\n## A short tour\n\nText.\n\n```sh\n"
+              "a --out out/a      # what it does\n"
+              "a --out out/a      # exit status 2: out/a holds a run\n"
+              "b | c              # a pipe, run as written\n"
+              "```\n\n## Next\n\n```sh\nnot this either\n```\n")
+    assert tour_commands(readme) == [
+        {"command": "a --out out/a      # what it does", "status": 0, "pieces": []},
+        {"command": "a --out out/a      # exit status 2: out/a holds a run", "status": 2, "pieces": []},
+        {"command": "b | c              # a pipe, run as written", "status": 0, "pieces": []}]
+
+
+def test_a_folder_written_twice_and_a_pasted_pipe_are_caught(tmp_path):
+    """What the run catches: the second command into one folder exits 2, and a line of
+    alternatives written with '|' is a pipe into commands that do not exist (127)."""
     _fresh_clone_like(tmp_path)
-    results = _run_in_one_shell(readme + [c["command"] for c in todo], tmp_path, timeout=600)
-    for command, (status, out) in zip(readme, results):
-        assert status == 0, f"README: {command}\n{out}"
-    for c, (status, out) in zip(todo, results[len(readme):]):
-        assert status == c["status"], f"{c['command']}\nexit {status}:\n{out[-3000:]}"
+    cmds = [". .venv/bin/activate",
+            "filament run scenarios/paper/pinned_thread.toml --out out/A --quiet",
+            "filament run scenarios/paper/pinned_thread.toml --out out/A --quiet",
+            "filament scenes | profile | accuracy"]
+    (s0, _, _), (s1, _, _), (s2, out, _), (s3, _, _) = _run_in_one_shell(cmds, tmp_path, timeout=300)
+    assert (s0, s1, s2) == (0, 0, 2) and "already holds a run" in out
+    assert s3 == 127
+
+
+@pytest.mark.slow
+def test_the_readme_tour_and_the_tutorial_run_as_written_in_one_folder(tmp_path):
+    readme_text = (REPO / "README.md").read_text()
+    setup = [_command(c) for c in readme_run_commands(readme_text)]
+    tour = tour_commands(readme_text)
+    tutorial = tutorial_commands((REPO / "docs" / "tutorial.md").read_text())
+    assert setup and len(tour) >= 15 and len(tutorial) >= 10
+    assert tour[0]["command"] == ". .venv/bin/activate" == tutorial[0]["command"]
+    assert any(c["status"] == 2 for c in tour) and any(c["status"] == 2 for c in tutorial)
+    have_paraview = shutil.which("pvbatch") and shutil.which("xvfb-run")
+    todo = [(where, c) for where, cmds in (("README set-up", setup), ("README tour", tour),
+                                           ("docs/tutorial.md", tutorial))
+            for c in cmds if have_paraview or not c["command"].startswith("xvfb-run")]
+    _fresh_clone_like(tmp_path)
+    # kernels not yet in numba's cache compile in here; after them the commands take ~3 min
+    results = _run_in_one_shell([c["command"] for _, c in todo], tmp_path, timeout=3600)
+    print("\n| where | command | wall (s) |\n|---|---|---|")
+    for (where, c), (status, out, wall) in zip(todo, results):
+        shown = re.split(r"\s+#\s", c["command"])[0]
+        print(f"| {where} | `{shown}` | {wall:.1f} |")
+    print(f"| | total | {sum(r[2] for r in results):.0f} |")
+    for (where, c), (status, out, wall) in zip(todo, results):
+        assert status == c["status"], f"{where}: {c['command']}\nexit {status}:\n{out[-3000:]}"
         for piece in c["pieces"]:
-            assert piece in out, f"{c['command']}\nprinted:\n{out[-3000:]}\nnot: {piece!r}"
-    # what the tutorial says the commands leave
-    assert (tmp_path / "out" / "B-full" / "render" / "frames.gif").is_file()
-    assert (tmp_path / "out" / "B-compare" / "compare.png").is_file()
-    assert (tmp_path / "out" / "B-sweep" / "sweep.png").is_file()
+            assert piece in out, f"{where}: {c['command']}\nprinted:\n{out[-3000:]}\nnot: {piece!r}"
+    # what the tour and the tutorial say the commands leave
+    for made in ("out/A/render/frames.gif", "out/free_skein_thread-compare/compare.png",
+                 "out/multi/skein_comb/frames.pvd", "out/multi/skein_pair/summary.json",
+                 "out/neighbours/neighbours.csv", "figures/paper_depletiontime_all.png",
+                 "out/B-full/render/frames.gif", "out/B-compare/compare.png", "out/B-sweep/sweep.png",
+                 "out/comb/frames.pvd", "out/pair/summary.json"):
+        assert (tmp_path / made).is_file(), made
 
 
 # ----------------------------------------------------------------------------- progress
