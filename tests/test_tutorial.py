@@ -192,7 +192,7 @@ def test_the_readme_tour_and_the_tutorial_run_as_written_in_one_folder(tmp_path)
     # what the tour and the tutorial say the commands leave
     for made in ("out/A/render/frames.gif", "out/free_skein_thread-compare/compare.png",
                  "out/multi/skein_comb/frames.pvd", "out/multi/skein_pair/summary.json",
-                 "out/neighbours/neighbours.csv", "figures/paper_depletiontime_all.png",
+                 "out/neighbours/neighbours.csv", "figures/paper_pinned_skein.png",
                  "out/B-full/render/frames.gif", "out/B-compare/compare.png", "out/B-sweep/sweep.png",
                  "out/comb/frames.pvd", "out/pair/summary.json"):
         assert (tmp_path / made).is_file(), made
