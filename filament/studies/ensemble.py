@@ -515,6 +515,14 @@ def run_ensemble(scene: Scene, spec: EnsembleSpec, out: str | Path, *, model: st
         os.fsync(log.fileno())
         bar.update(len(done))
 
+    if model == "filament" and pending and (workers > 1 or scheduler is not None):
+        # compiled once here: the workers then load the kernels from numba's cache instead
+        # of each compiling them at the same time (a worker compiles at most once either
+        # way: it runs all its batches in one process)
+        from ..warmup import warm_up
+
+        first = with_settings(scene, dict(pending[0][1], model=model))
+        bar.warm_up(lambda: warm_up(first))
     client = cluster = None
     try:
         tasks = _batches(pending, workers, batch)
