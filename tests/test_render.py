@@ -87,7 +87,7 @@ def test_render_tension_range(synthetic_run, tmp_path):
 def test_render_bad_tension_range(synthetic_run, capsys):
     assert cli(["render", str(synthetic_run), "--tension-range", "1,0", "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("error: --tension-range:")
+    assert len(err) == 1 and err[0].startswith("error: --color-range:")
 
 
 # ----------------------------------------------------------------------------- the picture
@@ -162,15 +162,15 @@ def test_a_depleted_skein_leaves_no_sphere_and_no_stale_radius_in_the_zoom(tmp_p
         return int(((r > 150) & (g < 90) & (b < 90)).sum())
 
     scene, taut = _scene_after(run, 1)
-    assert any(n.startswith("skein1_") for n in scene._names[1])
-    assert "8.31 um" in scene.pl.renderers[1].actors["zlabel"].GetText(2)
+    assert "skein1" in scene._names[1]
+    assert "8.31 \u00b5m" in scene.pl.renderers[1].actors["zlabel"].GetText(2)
     assert red_pixels(taut, "zoom") > 50
     scene.close()
     scene, depleted = _scene_after(run, 2)
     assert not any(n.startswith(("skein", "dots")) for col in (0, 1) for n in scene._names[col])
     assert not any(n.startswith("skein") for n in scene.pl.renderers[1].actors)
     text = scene.pl.renderers[1].actors["zlabel"].GetText(2)
-    assert "R = 0" in text and "um" not in text
+    assert "R = 0" in text and "\u00b5m" not in text
     assert red_pixels(depleted, "zoom") == 0 and red_pixels(depleted, "main") == 0
     scene.close()
 
@@ -214,3 +214,94 @@ def test_radius_plot_leaves_out_ends_without_a_skein(tmp_path, monkeypatch):
                         lambda fig, *a, **k: drawn.setdefault("labels", [ln.get_label() for ln in fig.axes[0].lines]))
     plot_radii(tmp_path, tmp_path / "radius.png")
     assert drawn["labels"] == ["head"]
+
+
+# ----------------------------------------------------------------------------- several threads
+@pytest.fixture(scope="module")
+def threads_run(tmp_path_factory):
+    """Three synthetic threads t0, t1, t2 side by side (one .vtm per frame), each with a point
+    count of its own that changes from frame to frame."""
+    from filament.output.vtk_synthetic import write_synthetic_threads_run
+
+    return write_synthetic_threads_run(tmp_path_factory.mktemp("threads_run"), n_threads=3, n_frames=4)
+
+
+def _coloured(img):
+    """Pixels of a strong colour (tubes, legend squares), not the grey of text and skeins."""
+    img = img.astype(int)
+    return (img.max(axis=2) - img.min(axis=2)) > 60
+
+
+def test_several_threads_fill_the_view_and_each_has_its_colour_and_name(threads_run, tmp_path):
+    """The view is fitted to the threads (they span most of the picture's width), each thread
+    is drawn in its own colour, and the legend names them in those colours."""
+    out = tmp_path / "r"
+    assert cli(["render", str(threads_run), "--out", str(out), "--size", "960x480", "--quiet"]) == 0
+    img = np.asarray(Image.open(out / "frame_0003.png").convert("RGB"))
+    from filament.output.render import _Scene, thread_colour
+
+    picture = img[:, : int((1 - _Scene.LEGEND_SHARE) * img.shape[1])]
+    cols = np.flatnonzero(_coloured(picture).any(axis=0))
+    rows = np.flatnonzero(_coloured(picture).any(axis=1))
+    # fitted: in one direction the threads span most of the picture
+    assert (cols.max() - cols.min() > 0.7 * picture.shape[1]
+            or rows.max() - rows.min() > 0.65 * picture.shape[0]), (cols.min(), cols.max(), rows.min(), rows.max())
+    for k in range(3):
+        rgb = 255 * np.array(thread_colour(k, 3))
+        near = (np.abs(picture.astype(int) - rgb).max(axis=2) < 40).sum()
+        assert near > 200, k      # thread k's tube, in its colour
+    legend = img[:, int((1 - _Scene.LEGEND_SHARE) * img.shape[1]):]
+    assert _coloured(legend).sum() > 100
+    scene_names = None
+    import pyvista as pv
+    from filament.output.render import _setup_offscreen, load_frames
+
+    _setup_offscreen()
+    frames = load_frames(threads_run)
+    scene = _Scene(pv, (960, 480), (0.0, 1.0), False, names=frames[0]["names"], color="thread")
+    scene.frame(frames[0]["thread"], frames[0]["skeins"], 0.0)
+    scene_names = [scene.pl.renderer.actors["legend0"].GetEntryString(i) for i in range(3)]
+    scene.close()
+    assert scene_names == ["t0", "t1", "t2"]
+
+
+def test_zoom_on_a_named_thread_and_colour_by_a_field(threads_run, tmp_path):
+    import pyvista as pv
+
+    from filament.output.render import _Scene, _field_range, _setup_offscreen, load_frames
+
+    _setup_offscreen()
+    frames = load_frames(threads_run)
+    names = frames[0]["names"]
+    clim = _field_range(frames, pv, "curvature")
+    scene = _Scene(pv, (960, 480), clim, "t2", names=names, color="curvature")
+    f = frames[2]
+    scene.frame(f["thread"], f["skeins"], f["t"])
+    zoom = scene.pl.renderers[1]
+    head = pv.read(f["skeins"][2]).points[-1]     # t2's head skein
+    assert np.allclose(zoom.camera.focal_point, head)
+    assert zoom.actors["zlabel"].GetText(2).startswith("zoom: t2 head skein, R = ")
+    assert "\u00b5m" in zoom.actors["zlabel"].GetText(2)
+    assert scene.pl.renderers[0].actors["bartitle"].GetText(2) == "curvature (1/m)"
+    scene.close()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--zoom", "t9"], "error: --zoom: no thread 't9' in the run; threads: t0, t1, t2"),
+    (["--color", "pressure"], "error: --color: 'pressure' is not a point array of the threads"),
+    (["--view", "1,0,0,1"], "error: --view: expected X0,X1,Y0,Y1"),
+    (["--zoom", "t1", "--no-zoom"], "error: --zoom and --no-zoom: give one"),
+])
+def test_render_of_threads_refuses_bad_options_in_one_line(threads_run, tmp_path, capsys, args, message):
+    assert cli(["render", str(threads_run), "--out", str(tmp_path / "x"), "--quiet", *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(message), err
+
+
+def test_render_times_and_a_fixed_view(threads_run, tmp_path):
+    """--times picks the frames nearest those times; --view fixes the region: the same
+    camera in every frame."""
+    out = tmp_path / "t"
+    assert cli(["render", str(threads_run), "--out", str(out), "--times", "0.3,1", "--size", "480x240",
+                "--view=-0.1,0.1,-0.05,0.1", "--quiet"]) == 0
+    assert sorted(p.name for p in out.glob("frame_*.png")) == ["frame_0000.png", "frame_0001.png"]

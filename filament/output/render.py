@@ -36,13 +36,30 @@ def add_arguments(p) -> None:
     p.add_argument("--format", choices=("png", "gif", "mp4"), default="png",
                    help="png: one image per frame; gif/mp4: one animation (default png)")
     p.add_argument("--every", type=int, default=1, metavar="K", help="use every K-th frame")
+    p.add_argument("--times", metavar="T1,T2,...",
+                   help="only the frames nearest these simulated times (s), instead of --every")
     p.add_argument("--size", default="1280x640", help="image size WxH in pixels")
     p.add_argument("--fps", type=float, default=10.0, help="frames per second of an animation")
-    p.add_argument("--no-zoom", action="store_true", help="leave out the zoom on the head skein")
-    p.add_argument("--tension-range", default="run", metavar="run|frame|LO,HI",
-                   help="colour scale of the tension: the whole run's range (default; one scale "
-                        "for an animation), each frame's own (early frames of a growing thread "
-                        "carry little tension), or fixed limits in N")
+    p.add_argument("--color", "--colour", dest="color", metavar="thread|FIELD",
+                   help="thread: a colour per thread with a legend of the names (the default for "
+                        "several threads); or a point array of the threads, with a colour bar: "
+                        "tension (the default for one thread), curvature, arclength, "
+                        "material_age, velocity, drag (vectors by their magnitude)")
+    p.add_argument("--color-range", "--tension-range", dest="color_range", default="run",
+                   metavar="run|frame|LO,HI",
+                   help="colour scale of the --color field: the whole run's range (default; one "
+                        "scale for an animation), each frame's own (early frames of a growing "
+                        "thread carry little tension), or fixed limits in the field's unit")
+    p.add_argument("--zoom", metavar="NAME",
+                   help="a zoom panel on the head skein of thread NAME (a run of several threads; "
+                        "a run of one thread has the zoom on its head skein unless --no-zoom)")
+    p.add_argument("--no-zoom", action="store_true", help="leave out the zoom panel")
+    p.add_argument("--no-legend", action="store_true", help="leave out the colour bar or legend")
+    p.add_argument("--view", metavar="X0,X1,Y0,Y1",
+                   help="the region shown (m), the same in every frame; default: fitted to every "
+                        "thread and skein of each frame")
+    p.add_argument("--cells", action="store_true",
+                   help="draw the cell boundaries of a cellular flow (from RUN/scene.toml)")
     p.add_argument("--plots", action="store_true", help="also write L(t), R(t), tension plots")
     p.add_argument("--reduced", metavar="RUN2", help="reduced-model run whose L(t) --plots overlays")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -58,10 +75,10 @@ def _setup_offscreen():
 
 
 def _fmt_length(x: float) -> str:
-    for unit, f in (("m", 1.0), ("mm", 1e-3), ("um", 1e-6)):
+    for unit, f in (("m", 1.0), ("mm", 1e-3), ("\u00b5m", 1e-6)):
         if abs(x) >= f:
             return f"{x / f:.3g} {unit}"
-    return f"{x / 1e-6:.3g} um"
+    return f"{x / 1e-6:.3g} \u00b5m"
 
 
 def _nice_length(x: float) -> float:
@@ -74,55 +91,87 @@ def _nice_length(x: float) -> float:
 # A tension smaller than this fraction of the largest |tension| is round-off (a free end's
 # tension is ~1e-18 N where the thread carries ~1e-6 N), not compression.
 ROUND_OFF_TENSION = 1e-6
+#: the unit of each point array of a thread, for the colour bar's title
+UNITS = {"tension": "N", "curvature": "1/m", "arclength": "m", "material_age": "s",
+         "velocity": "m/s", "drag": "N/m"}
+_TAB10 = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
+          "#7f7f7f", "#bcbd22", "#17becf"]
+
+
+def thread_colour(k: int, n: int) -> tuple[float, float, float]:
+    """The colour of thread ``k`` of ``n`` (RGB in [0, 1]): matplotlib's tab10 for up to ten
+    threads, else hues around the circle in steps of the golden angle, with two lightnesses,
+    so that neighbours in the scene's order differ.  viz/paraview_render.py uses the same."""
+    import colorsys
+
+    if n <= len(_TAB10):
+        h = _TAB10[k].lstrip("#")
+        return tuple(int(h[i:i + 2], 16) / 255.0 for i in (0, 2, 4))
+    hue = (k * 0.6180339887498949) % 1.0
+    return colorsys.hsv_to_rgb(hue, 0.8, 0.85 if k % 2 == 0 else 0.6)
+
+
+# the part of the main panel the threads are fitted into (fractions of its width and height):
+# room above for the label line, below for the colour bar and the scale bar
+FIT_LEFT, FIT_BOTTOM, FIT_TOP = 0.03, 0.15, 0.92
+
+
+def fit_view(lo, hi, aspect: float, right: float = 0.97, left: float = FIT_LEFT,
+             bottom: float = FIT_BOTTOM, top: float = FIT_TOP) -> tuple[np.ndarray, float]:
+    """``(centre, half_h)`` of a parallel camera on a panel of width/height ``aspect`` that
+    shows the box ``lo``..``hi`` inside the fractions [left, right] x [bottom, top] of it."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    w, h = max(hi[0] - lo[0], 0.0), max(hi[1] - lo[1], 0.0)
+    half_h = 1.04 * max(h / (2 * (top - bottom)), w / (2 * aspect * (right - left)), 1e-12)
+    half_w = half_h * aspect
+    centre = 0.5 * (lo + hi)
+    centre[0] += half_w * (1 - (left + right))
+    centre[1] += half_h * (1 - (bottom + top))
+    return centre, half_h
 
 
 def _read(pv, files):
-    """One mesh from a frame file, or from the files of every thread of a run of several
-    threads: their polylines (or skein points) in one PolyData with their point arrays,
-    so that the overview draws all threads with one colour scale."""
+    """The meshes of a frame's thread (or skeins) files: one file, or one per thread."""
     if not isinstance(files, (list, tuple)):
-        return pv.read(files)
-    meshes = [pv.read(f) for f in files]
-    meshes = [m for m in meshes if m.n_points]
-    if not meshes:
-        return pv.PolyData()
-    points, lines, base = [], [], 0
-    for m in meshes:
-        points.append(np.asarray(m.points))
-        if m.n_lines:
-            lines.append(np.concatenate([[m.n_points], base + np.arange(m.n_points)]))
-        base += m.n_points
-    out = pv.PolyData(np.concatenate(points), lines=np.concatenate(lines) if lines else None)
-    for k in meshes[0].point_data.keys():
-        if all(k in m.point_data for m in meshes):
-            out.point_data[k] = np.concatenate([np.asarray(m.point_data[k]) for m in meshes])
-    out.field_data["L"] = [float(sum(m.field_data["L"][0] for m in meshes if "L" in m.field_data))]
-    out.field_data["threads"] = [float(len(files))]
-    return out
+        return [pv.read(files)]
+    return [pv.read(f) for f in files]
 
 
-def _tension_range(frames, pv) -> tuple[float, float]:
-    """The colour limits of the tension over these frames.
+def _values(mesh, field: str) -> np.ndarray | None:
+    """A point array of ``mesh`` as one value per point (vectors by their magnitude)."""
+    if field not in mesh.point_data or not mesh.n_points:
+        return None
+    v = np.asarray(mesh.point_data[field], float)
+    return np.linalg.norm(v, axis=1) if v.ndim == 2 else v
 
-    Symmetric about 0 only if the thread is really compressed somewhere: values below
-    ``ROUND_OFF_TENSION`` times the largest |tension| count as zero.
+
+def _field_range(frames, pv, field: str = "tension") -> tuple[float, float]:
+    """The colour limits of ``field`` over these frames (each a dict of files, or a mesh).
+
+    For the tension, symmetric about 0 only if the thread is really compressed somewhere:
+    values below ``ROUND_OFF_TENSION`` times the largest |tension| count as zero.
     """
     lo, hi = np.inf, -np.inf
     for f in frames:
-        m = _read(pv, f["thread"]) if isinstance(f, dict) else f
-        if "tension" in m.point_data and m.n_points:
-            tn = np.asarray(m.point_data["tension"])
-            lo, hi = min(lo, np.nanmin(tn)), max(hi, np.nanmax(tn))
+        for m in (_read(pv, f["thread"]) if isinstance(f, dict) else [f]):
+            v = _values(m, field)
+            if v is not None:
+                lo, hi = min(lo, np.nanmin(v)), max(hi, np.nanmax(v))
     if not np.isfinite(lo):
         return 0.0, 1.0
-    zero = ROUND_OFF_TENSION * max(abs(lo), abs(hi))
-    if -zero <= lo < 0.0:
-        lo = 0.0
-    if 0.0 < hi <= zero:
-        hi = 0.0
-    if lo < 0 < hi:
-        lo, hi = -max(-lo, hi), max(-lo, hi)
-    return (float(lo), float(hi)) if hi > lo else (float(lo), float(lo) + 1.0)
+    if field == "tension":
+        zero = ROUND_OFF_TENSION * max(abs(lo), abs(hi))
+        if -zero <= lo < 0.0:
+            lo = 0.0
+        if 0.0 < hi <= zero:
+            hi = 0.0
+        if lo < 0 < hi:
+            lo, hi = -max(-lo, hi), max(-lo, hi)
+    return (float(lo), float(hi)) if hi > lo else (float(lo), float(lo) + (abs(lo) or 1.0))
+
+
+def _tension_range(frames, pv) -> tuple[float, float]:
+    return _field_range(frames, pv, "tension")
 
 
 def _zoom_target(thread, skeins) -> tuple[str, np.ndarray, float]:
@@ -138,12 +187,12 @@ def _zoom_target(thread, skeins) -> tuple[str, np.ndarray, float]:
         if f"{end}_R" in fd and pts.shape[0]:
             r = max(float(fd[f"{end}_R"][0]), 0.0)
             centre = pts[node]
-            if r > 0 and skeins.n_points:
+            if r > 0 and skeins is not None and skeins.n_points:
                 d = np.linalg.norm(np.asarray(skeins.points) - centre, axis=1)
                 if d.min() <= 3 * r:
                     centre = np.asarray(skeins.points[int(np.argmin(d))])
             return end, centre, r
-    if skeins.n_points:
+    if skeins is not None and skeins.n_points:
         return "head", np.asarray(skeins.points[-1]), float(skeins.point_data["radius"][-1])
     return "head", pts[-1] if pts.shape[0] else np.zeros(3), 0.0
 
@@ -153,30 +202,62 @@ def frames_name(thread_file) -> str:
     return Path(thread_file).parent.name
 
 
+def cell_lines(scene: dict, lo, hi) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    """The cell boundaries x, y = n pi / k of a cellular flow inside the box lo..hi, as
+    segments ((x0, y0), (x1, y1)); none for another flow.  ``scene`` as load_run reads it."""
+    flow = scene.get("flow", {})
+    if flow.get("kind") != "cellular" or not flow.get("wavenumber"):
+        return []
+    w = math.pi / float(flow["wavenumber"])
+    segs = [((n * w, lo[1]), (n * w, hi[1])) for n in range(math.ceil(lo[0] / w), math.floor(hi[0] / w) + 1)]
+    segs += [((lo[0], n * w), (hi[0], n * w)) for n in range(math.ceil(lo[1] / w), math.floor(hi[1] / w) + 1)]
+    return segs
+
+
 class _Scene:
-    """A pyvista plotter drawing one frame at a time (overview + optional skein zoom).
+    """A pyvista plotter drawing one frame at a time (overview + optional zoom panel).
 
     Actors are named, so drawing the next frame replaces them (pyvista's idiom) and
-    the plotter, its GL context and the scalar bar are made once per animation.
+    the plotter, its GL context and the colour bar or legend are made once per animation.
+    ``names``: the threads of a run of several threads (None: one thread); ``color``:
+    ``"thread"`` or a point array; ``zoom``: False, True (one thread: its head skein) or
+    the name of the thread whose head skein the zoom panel shows.
     """
 
     # the colour bar, in the main panel's normalised coordinates; its title sits to its left
     BAR = dict(position_x=0.32, position_y=0.03, width=0.36, height=0.06)
     ZOOM_WEIGHT = 0.25   # share of the window width the zoom panel takes
+    LEGEND_SHARE = 0.14  # share of the main panel's width the thread legend takes
+    LEGEND_ROWS = 26     # names per legend column
 
-    def __init__(self, pv, size, clim, zoom: bool):
+    def __init__(self, pv, size, clim, zoom, names=None, color="tension", legend=True,
+                 view=None, cells=()):
         self.pv = pv
         self.clim = clim
-        self.zoom = zoom
+        self.names = names
+        self.color = color
+        self.zoom = bool(zoom)
+        self.zoom_name = zoom if isinstance(zoom, str) else None
+        self.legend = legend
+        self.fixed_view = view
+        self.cells = list(cells)
         w = self.ZOOM_WEIGHT
-        kw = dict(shape=(1, 2), col_weights=[1 - w, w], border=False) if zoom else {}
+        kw = dict(shape=(1, 2), col_weights=[1 - w, w], border=False) if self.zoom else {}
         self.pl = pv.Plotter(off_screen=True, window_size=size, **kw)
         self.pl.set_background("white")
-        if zoom:
+        if self.zoom:
             self.pl.subplot(0, 1)
             self.pl.set_background((0.95, 0.95, 0.95), all_renderers=False)
         self._names: dict[int, set] = {0: set(), 1: set()}
         self._bar = False
+        self._legend = False
+
+    @property
+    def legend_room(self) -> float:
+        if self.color != "thread" or not self.legend or self.names is None:
+            return 0.0
+        cols = -(-len(self.names) // self.LEGEND_ROWS)
+        return self.LEGEND_SHARE * cols
 
     def _panel_px(self, col: int) -> tuple[float, float]:
         w, h = self.pl.window_size
@@ -191,47 +272,80 @@ class _Scene:
         if self.zoom:
             self.pl.subplot(0, col)
 
-    def _draw(self, col, thread, skeins, width_frac, center=None, half_width=None):
+    def _tubes(self, threads, radius):
+        """One mesh of every thread's tube, with the colour array ``_colour``."""
+        pv = self.pv
+        parts = []
+        for k, th in enumerate(threads):
+            if th.n_points < 2:
+                continue
+            line = pv.PolyData(np.asarray(th.points), lines=np.concatenate([[th.n_points], np.arange(th.n_points)]))
+            if self.color == "thread":
+                rgb = np.array(thread_colour(k, len(threads)))
+                line.point_data["_colour"] = np.tile((255 * rgb).astype(np.uint8), (th.n_points, 1))
+            else:
+                v = _values(th, self.color)
+                line.point_data["_colour"] = v if v is not None else np.full(th.n_points, np.nan)
+            parts.append(line.tube(radius=radius, n_sides=12, capping=True))
+        if not parts:
+            return None
+        return parts[0] if len(parts) == 1 else parts[0].merge(parts[1:])
+
+    def _draw(self, col, threads, skeins, width_frac, center=None, half_width=None):
         pv, pl = self.pv, self.pl
         self._select(col)
         names = set()
         aspect = self._aspect(col)
-        if center is None:  # fit the whole thread and the skeins
-            pts = np.asarray(thread.points)
-            lo, hi = pts.min(0), pts.max(0)
-            if skeins.n_points:
-                r = np.asarray(skeins.point_data["radius"])[:, None]
-                lo = np.minimum(lo, (skeins.points - r).min(0))
-                hi = np.maximum(hi, (skeins.points + r).max(0))
-            center = 0.5 * (lo + hi)
-            # height: room above for the label line, below for the colour bar (threads
-            # side by side fill the height)
-            half_h = max(0.7 * (hi[1] - lo[1]), 0.6 * (hi[0] - lo[0]) / aspect, 1e-12)
-            center = center - np.array([0.0, 0.12 * half_h, 0.0])  # room for the colour bar
+        if center is None:  # fit every thread and the skeins, or the given region
+            if self.fixed_view is not None:
+                x0, x1, y0, y1 = self.fixed_view
+                lo, hi = np.array([x0, y0, 0.0]), np.array([x1, y1, 0.0])
+            else:
+                pts = [np.asarray(th.points) for th in threads if th.n_points]
+                pts += [np.asarray(sk.points) for sk in skeins if sk.n_points]
+                allp = np.concatenate(pts) if pts else np.zeros((1, 3))
+                lo, hi = allp.min(0), allp.max(0)
+                for sk in skeins:
+                    live = self._live(sk)
+                    if len(live):
+                        r = np.asarray(sk.point_data["radius"])[live][:, None]
+                        lo = np.minimum(lo, (np.asarray(sk.points)[live] - r).min(0))
+                        hi = np.maximum(hi, (np.asarray(sk.points)[live] + r).max(0))
+            center, half_h = fit_view(lo, hi, aspect, right=0.97 - self.legend_room)
+            if self.cells and col == 0:
+                self._cells(center, half_h * aspect, half_h, names)
         else:
             half_h = half_width / aspect
-        if thread.n_points >= 2:
-            tube = thread.tube(radius=width_frac * 2 * half_h, n_sides=16, capping=True)
-            has_t = "tension" in thread.point_data
-            pl.add_mesh(tube, scalars="tension" if has_t else None, cmap="coolwarm", clim=self.clim,
-                        show_scalar_bar=False, smooth_shading=True, name=f"thread{col}", render=False)
+        tube = self._tubes(threads, width_frac * 2 * half_h)
+        if tube is not None:
+            if self.color == "thread":
+                pl.add_mesh(tube, scalars="_colour", rgb=True, smooth_shading=True,
+                            name=f"thread{col}", render=False)
+            else:
+                cmap = "coolwarm" if self.color == "tension" else "viridis"
+                pl.add_mesh(tube, scalars="_colour", cmap=cmap, clim=self.clim, show_scalar_bar=False,
+                            smooth_shading=True, name=f"thread{col}", render=False)
             names.add(f"thread{col}")
-            if col == 0 and has_t and not self._bar:
-                self._colour_bar()
-        for j in range(skeins.n_points):
-            c, r = skeins.points[j], float(skeins.point_data["radius"][j])
-            if not r > 0.0:   # a depleted skein has no sphere
-                continue
-            pl.add_mesh(pv.Sphere(radius=r, center=c, theta_resolution=48, phi_resolution=48),
-                        color=(0.2, 0.6, 0.3), opacity=0.4, smooth_shading=True, name=f"skein{col}_{j}",
+            if col == 0 and self.legend and not (self._bar or self._legend):
+                self._thread_legend() if self.color == "thread" else self._colour_bar()
+        several = self.names is not None
+        spheres, dots = [], []
+        for sk in skeins:
+            for j in self._live(sk):
+                c, r = np.asarray(sk.points[j]), float(sk.point_data["radius"][j])
+                spheres.append(pv.Sphere(radius=r, center=c, theta_resolution=32, phi_resolution=32))
+                dots.append(c)
+        skein_rgb = (0.35, 0.35, 0.35) if self.color == "thread" else (0.2, 0.6, 0.3)
+        if spheres:
+            pl.add_mesh(spheres[0].merge(spheres[1:]) if len(spheres) > 1 else spheres[0],
+                        color=skein_rgb, opacity=0.4, smooth_shading=True, name=f"skein{col}",
                         render=False)
-            names.add(f"skein{col}_{j}")
-        live = [j for j in range(skeins.n_points) if float(skeins.point_data["radius"][j]) > 0.0]
-        if live:
-            pl.add_mesh(pv.PolyData(np.asarray(skeins.points)[live]), color=(0.05, 0.4, 0.15),
-                        point_size=9, render_points_as_spheres=True, name=f"dots{col}", render=False)
-            names.add(f"dots{col}")
-        names |= self._scale_bar(col, np.asarray(center, float), half_h)
+            pl.add_mesh(pv.PolyData(np.array(dots)), color=tuple(0.4 * c for c in skein_rgb),
+                        point_size=5 if several and len(self.names) > 10 else 9,
+                        render_points_as_spheres=True, name=f"dots{col}", render=False)
+            names |= {f"skein{col}", f"dots{col}"}
+        right = 0.96 - (self.legend_room if col == 0 else 0.0)
+        names |= self._scale_bar(col, np.asarray(center, float), half_h, right)
         for stale in self._names[col] - names:  # e.g. a skein that is gone
             pl.remove_actor(stale, render=False)
         self._names[col] = names
@@ -244,25 +358,76 @@ class _Scene:
         pl.renderer.ResetCameraClippingRange()
         return half_h
 
+    @staticmethod
+    def _live(sk) -> list[int]:
+        """The skeins of a skeins mesh not yet depleted (radius > 0)."""
+        if sk is None or not sk.n_points or "radius" not in sk.point_data:
+            return []
+        return [j for j in range(sk.n_points) if float(sk.point_data["radius"][j]) > 0.0]
+
+    def _cells(self, center, half_w, half_h, names) -> None:
+        lo = (center[0] - half_w, center[1] - half_h)
+        hi = (center[0] + half_w, center[1] + half_h)
+        segs = cell_lines({"flow": self.cells[0]}, lo, hi) if self.cells else []
+        if segs:
+            pts = np.array([[*p, -1e-9] for seg in segs for p in seg])
+            lines = np.concatenate([[2, 2 * i, 2 * i + 1] for i in range(len(segs))])
+            self.pl.add_mesh(self.pv.PolyData(pts, lines=lines), color="#c8c8c8", line_width=1,
+                             name="cells", render=False)
+            names.add("cells")
+
     def _colour_bar(self) -> None:
         pl = self.pl
         # no title on the bar itself: VTK puts a horizontal bar's title on its middle label
         pl.add_scalar_bar("", color="black", vertical=False, fmt="%.2e", n_labels=3,
                           label_font_size=11, render=False, **self.BAR)
         w, h = self._panel_px(0)
-        title = pl.add_text("tension (N)", position=(self.BAR["position_x"] * w - 40,
-                                                     (self.BAR["position_y"] + 0.25 * self.BAR["height"]) * h),
+        unit = UNITS.get(self.color)
+        what = self.color + (" magnitude" if self.color in ("velocity", "drag") else "")
+        title = pl.add_text(f"{what} ({unit})" if unit else what,
+                            position=(self.BAR["position_x"] * w - 40,
+                                      (self.BAR["position_y"] + 0.25 * self.BAR["height"]) * h),
                             font_size=9, color="black", name="bartitle", render=False)
         title.GetTextProperty().SetJustificationToRight()
         self._bar = True
 
-    def _scale_bar(self, col: int, center: np.ndarray, half_h: float) -> set:
+    def _thread_legend(self) -> None:
+        """The thread names in their colours, in columns of LEGEND_ROWS on the right."""
+        import vtk
+
+        names = self.names or []
+        n = len(names)
+        cols = -(-n // self.LEGEND_ROWS)
+        rows = -(-n // cols)
+        x_right = 0.99
+        width = self.LEGEND_SHARE * 0.95
+        square = self.pv.PolyData(np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float),
+                                  faces=[4, 0, 1, 2, 3])
+        for c in range(cols):
+            chunk = list(range(c * rows, min(n, (c + 1) * rows)))
+            box = vtk.vtkLegendBoxActor()
+            box.SetNumberOfEntries(len(chunk))
+            for i, k in enumerate(chunk):
+                box.SetEntry(i, square, names[k], list(thread_colour(k, n)))
+            box.GetEntryTextProperty().SetColor(0.1, 0.1, 0.1)
+            box.SetUseBackground(False)
+            box.SetBorder(False)
+            height = min(0.8, 0.8 * len(chunk) / self.LEGEND_ROWS * 1.0 + 0.03)
+            x0 = x_right - (cols - c) * self.LEGEND_SHARE
+            box.GetPositionCoordinate().SetCoordinateSystemToNormalizedViewport()
+            box.GetPositionCoordinate().SetValue(x0, FIT_TOP - height)
+            box.GetPosition2Coordinate().SetCoordinateSystemToNormalizedViewport()
+            box.GetPosition2Coordinate().SetValue(width, height)
+            self.pl.add_actor(box, name=f"legend{c}", reset_camera=False, render=False)
+        self._legend = True
+
+    def _scale_bar(self, col: int, center: np.ndarray, half_h: float, right: float = 0.96) -> set:
         """A bar of a round length, about a fifth of the panel wide, in its lower right corner."""
         pv, pl = self.pv, self.pl
         w_px, h_px = self._panel_px(col)
         m_per_px = 2 * half_h / h_px
         length = _nice_length(0.2 * w_px * m_per_px)
-        right_px, y_px = w_px - 0.04 * w_px, 0.06 * h_px
+        right_px, y_px = right * w_px, 0.06 * h_px
         left_px = right_px - length / m_per_px
         to_world = lambda px, py: (center[0] + (px - w_px / 2) * m_per_px,  # noqa: E731
                                    center[1] + (py - h_px / 2) * m_per_px, center[2] + half_h)
@@ -277,31 +442,32 @@ class _Scene:
         """One image; ``clim`` replaces the colour limits from this frame on."""
         pv, pl = self.pv, self.pl
         several = isinstance(thread_file, (list, tuple))
-        thread = _read(pv, thread_file)
+        threads = _read(pv, thread_file)
         if clim is not None and tuple(clim) != tuple(self.clim):
             self.clim = clim
             if self._bar:   # the bar follows the mapper it was made with: make it anew
                 pl.remove_scalar_bar(render=False)
                 self._bar = False
-        skeins = _read(pv, skein_file) if skein_file else pv.PolyData()
-        half_h = self._draw(0, thread, skeins, 0.004)
+        skeins = _read(pv, skein_file) if skein_file else []
+        half_h = self._draw(0, threads, skeins, 0.004 if len(threads) <= 10 else 0.002)
         main_width = 2 * half_h * self._aspect(0)
         self._select(0)
-        L = float(thread.field_data["L"][0]) if "L" in thread.field_data else float("nan")
-        what = f"{len(thread_file)} threads, total L = " if several else "L = "
-        pl.add_text(f"t = {t:.4g} s    {what}{_fmt_length(L)}    view {_fmt_length(main_width)} wide",
+        Ls = [float(th.field_data["L"][0]) if "L" in th.field_data else float("nan") for th in threads]
+        what = f"{len(threads)} threads, total L = {_fmt_length(sum(Ls))}" if several \
+            else f"L = {_fmt_length(Ls[0])}"
+        pl.add_text(f"t = {t:.4g} s    {what}    view {_fmt_length(main_width)} wide",
                     position="upper_left", font_size=11, color="black", name="label", render=False)
         if self.zoom:
-            # several threads: the zoom shows the first thread's skein
-            end, centre, r = (_zoom_target(pv.read(thread_file[0]), _read(pv, skein_file[:1]))
-                              if several else _zoom_target(thread, skeins))
+            k = self.names.index(self.zoom_name) if several and self.zoom_name in (self.names or []) else 0
+            own_skeins = skeins[k] if k < len(skeins) else None
+            end, centre, r = _zoom_target(threads[k], own_skeins)
             # at least twice the main view's magnification (pixels per metre), so the zoom
             # never shows less detail than the overview on a short thread
             widest = 0.5 * main_width * self._panel_px(1)[0] / self._panel_px(0)[0]
             zoom_width = min(12 * r, widest) if r > 0 else widest
-            self._draw(1, thread, skeins, 0.006, center=centre, half_width=zoom_width / 2)
+            self._draw(1, threads, skeins, 0.006, center=centre, half_width=zoom_width / 2)
             if several:
-                end = f"{frames_name(thread_file[0])} {end}"
+                end = f"{self.names[k]} {end}"
             text = (f"zoom: {end} skein, R = {_fmt_length(r)}" if r > 0
                     else f"zoom: {end} end, skein depleted (R = 0)")
             pl.add_text(text, position="upper_left", font_size=10, color="black", name="zlabel",
@@ -314,25 +480,42 @@ class _Scene:
 
 
 def render_frames(run: Path, frames: list[dict], size=(1280, 640), zoom=True, progress=None,
-                  tension_range="run"):
+                  tension_range="run", color=None, legend=True, view=None, cells=False):
     """Yield an RGB image (H, W, 3) per frame.
 
-    ``tension_range``: "run" (one colour scale for all frames), "frame" (each frame's
-    own) or a pair (lo, hi) in N.
+    ``zoom``: False, True (a run of one thread: its head skein) or a thread's name;
+    ``color``: ``"thread"`` or a point array (default: ``"thread"`` for several threads,
+    ``"tension"`` for one); ``tension_range``: the colour limits of that field, "run" (one
+    scale for all frames), "frame" (each frame's own) or a pair (lo, hi); ``view``:
+    (x0, x1, y0, y1) in m, the same region in every frame; ``cells``: draw the cell
+    boundaries of the run's cellular flow.
     """
     pv = _setup_offscreen()
-    # no skein panel for a run without skeins (it would stay empty)
-    zoom = zoom and any(f.get("skeins") and _read(pv, f["skeins"]).n_points for f in frames[:1])
-    if tension_range == "run":
-        clim = _tension_range(frames, pv)
+    names = frames[0].get("names") if frames else None
+    color = color or ("thread" if names else "tension")
+    if names is None and zoom:
+        # no skein panel for a run without skeins (it would stay empty)
+        zoom = any(f.get("skeins") and any(m.n_points for m in _read(pv, f["skeins"])) for f in frames[:1])
+    elif names is not None and not isinstance(zoom, str):
+        zoom = False      # several threads: a zoom only on a thread named for it
+    if color == "thread":
+        clim = (0.0, 1.0)
+    elif tension_range == "run":
+        clim = _field_range(frames, pv, color)
     elif tension_range == "frame":
-        clim = _tension_range(frames[:1], pv)
+        clim = _field_range(frames[:1], pv, color)
     else:
         clim = tuple(float(v) for v in tension_range)
-    scene = _Scene(pv, size, clim, zoom)
+    flows = []
+    if cells:
+        from ..runs import _read_scene
+
+        flows = [_read_scene(Path(run)).get("flow", {})]
+    scene = _Scene(pv, size, clim, zoom, names=names, color=color, legend=legend, view=view,
+                   cells=flows)
     try:
         for f in frames:
-            own = _tension_range([f], pv) if tension_range == "frame" else None
+            own = _field_range([f], pv, color) if tension_range == "frame" and color != "thread" else None
             yield scene.frame(f["thread"], f.get("skeins"), f["t"], own)
             if progress is not None:
                 progress.update(1)
@@ -348,54 +531,96 @@ def _progress(total: int, quiet: bool):
                 mininterval=0.2 if sys.stderr.isatty() else 5.0, dynamic_ncols=sys.stderr.isatty())
 
 
+def _refuse(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return 2
+
+
+def _point_arrays(frame: dict) -> set:
+    import pyvista as pv
+
+    meshes = _read(pv, frame["thread"])
+    have = None
+    for m in meshes:
+        keys = set(m.point_data.keys())
+        have = keys if have is None else have & keys
+    return have or set()
+
+
 def main(args) -> int:
     run = Path(args.run)
     if not (run / "frames.pvd").is_file():
-        print(f"error: run: no frames.pvd in {str(run)!r}", file=sys.stderr)
-        return 2
+        return _refuse(f"run: no frames.pvd in {str(run)!r}")
     if args.every < 1:
-        print("error: --every: must be >= 1", file=sys.stderr)
-        return 2
+        return _refuse("--every: must be >= 1")
     try:
         size = tuple(int(v) for v in args.size.lower().split("x"))
         assert len(size) == 2 and min(size) > 0
     except (ValueError, AssertionError):
-        print(f"error: --size: expected WxH, got {args.size!r}", file=sys.stderr)
-        return 2
-    tension_range = args.tension_range
-    if tension_range not in ("run", "frame"):
+        return _refuse(f"--size: expected WxH, got {args.size!r}")
+    color_range = args.color_range
+    if color_range not in ("run", "frame"):
         try:
-            lo, hi = (float(v) for v in tension_range.split(","))
+            lo, hi = (float(v) for v in color_range.split(","))
             assert np.isfinite(lo) and np.isfinite(hi) and hi > lo
         except (ValueError, AssertionError):
-            print(f"error: --tension-range: expected run, frame or LO,HI with LO < HI, "
-                  f"got {args.tension_range!r}", file=sys.stderr)
-            return 2
-        tension_range = (lo, hi)
+            return _refuse(f"--color-range: expected run, frame or LO,HI with LO < HI, "
+                           f"got {args.color_range!r}")
+        color_range = (lo, hi)
+    view = None
+    if args.view:
+        try:
+            view = tuple(float(v) for v in args.view.split(","))
+            assert len(view) == 4 and all(map(np.isfinite, view)) and view[1] > view[0] and view[3] > view[2]
+        except (ValueError, AssertionError):
+            return _refuse(f"--view: expected X0,X1,Y0,Y1 in m with X0 < X1 and Y0 < Y1, got {args.view!r}")
+    if args.zoom is not None and args.no_zoom:
+        return _refuse("--zoom and --no-zoom: give one")
+    frames = load_frames(run)
+    if not frames:
+        return _refuse("run: frames.pvd lists no frames")
+    names = frames[0].get("names")
+    if args.times:
+        try:
+            wanted = [float(v) for v in args.times.split(",")]
+        except ValueError:
+            return _refuse(f"--times: expected T1,T2,... in s, got {args.times!r}")
+        ts = np.array([f["t"] for f in frames])
+        frames = [frames[i] for i in sorted({int(np.argmin(np.abs(ts - t))) for t in wanted})]
+    else:
+        frames = frames[:: args.every]
+    if args.zoom is not None:
+        if names is None:
+            return _refuse("--zoom: names a thread of a run of several threads; a run of one "
+                           "thread has the zoom on its head skein unless --no-zoom")
+        if args.zoom not in names:
+            return _refuse(f"--zoom: no thread {args.zoom!r} in the run; threads: {', '.join(names)}")
+    color = args.color or ("thread" if names else "tension")
+    if color != "thread":
+        have = _point_arrays(frames[0])
+        if color not in have:
+            return _refuse(f"--color: {color!r} is not a point array of the threads; use thread or "
+                           f"one of {', '.join(sorted(have))}")
+    if args.plots and names:
+        return _refuse("--plots: a run of several threads has no single L(t); plot "
+                       "filament.load_run(RUN).thread_history(name) instead")
     out = Path(args.out) if args.out else run / "render"
     out.mkdir(parents=True, exist_ok=True)
-    frames = load_frames(run)[:: args.every]
-    if not frames:
-        print("error: run: frames.pvd lists no frames", file=sys.stderr)
-        return 2
-    if args.plots and "names" in frames[0]:
-        print("error: --plots: a run of several threads has no single L(t); plot "
-              "filament.load_run(RUN).thread_history(name) instead", file=sys.stderr)
-        return 2
     writer = None
     if args.format == "mp4":
         try:
             import imageio.v2 as imageio
         except ImportError:
-            print("error: --format mp4 needs imageio and imageio-ffmpeg "
-                  "(pip install 'hagfish-filament[movie]')", file=sys.stderr)
-            return 2
+            return _refuse("--format mp4 needs imageio and imageio-ffmpeg "
+                           "(pip install 'hagfish-filament[movie]')")
         writer = imageio.get_writer(out / "frames.mp4", fps=args.fps, codec="libx264",
                                     quality=8, macro_block_size=16)
+    zoom = args.zoom if args.zoom is not None else not args.no_zoom
     bar = _progress(len(frames), args.quiet)
     images = []
     try:
-        for k, img in enumerate(render_frames(run, frames, size, not args.no_zoom, bar, tension_range)):
+        for k, img in enumerate(render_frames(run, frames, size, zoom, bar, color_range, color=color,
+                                              legend=not args.no_legend, view=view, cells=args.cells)):
             if args.format == "png":
                 from PIL import Image
 

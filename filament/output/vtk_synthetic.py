@@ -78,3 +78,29 @@ def write_synthetic_run(run_path: str | Path, n_frames: int = 6, n: int = 200,
         w.writerow(["t", "L", "L_bound", "tail_R", "tail_V", "head_R", "head_V"])
         w.writerows(rows)
     return run_path
+
+
+def write_synthetic_threads_run(run_path: str | Path, n_threads: int = 3, n_frames: int = 4,
+                                n: int = 40, t_end: float = 1.0, spacing: float = 0.25) -> Path:
+    """A run of several threads (one ``.vtm`` per frame, as a ``[[threads]]`` scene writes):
+    ``n_threads`` synthetic threads named ``t0``, ``t1``, ... side by side, ``spacing`` times
+    the final length apart in y.  Thread k has ``n + 8 k + 4 i`` points in frame i, so the
+    point count differs between threads and changes from frame to frame."""
+    from .vtk import ThreadFrameSeries
+
+    run_path = Path(run_path)
+    run_path.mkdir(parents=True, exist_ok=True)
+    names = [f"t{k}" for k in range(n_threads)]
+    series = ThreadFrameSeries(run_path, names, fsync=False)
+    for i in range(n_frames):
+        t = t_end * i / max(n_frames - 1, 1)
+        frames = []
+        for k in range(n_threads):
+            pts, pd, sk, fd = synthetic_frame(n + 8 * k + 4 * i, t, t_end)
+            shift = np.array([0.0, spacing * L1 * k, 0.0])
+            sk = [dict(s, center=np.asarray(s["center"]) + shift) for s in sk]
+            frames.append({"t": t, "points": pts + shift, "point_data": pd, "skeins": sk,
+                           "field_data": fd})
+        series.write(frames)
+    series.close()
+    return run_path
