@@ -5,6 +5,7 @@ Skipped only when pvpython is not installed; .ci/run installs it, so CI runs the
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import textwrap
@@ -35,7 +36,20 @@ PROBE = textwrap.dedent("""
 
 
 def _xvfb(cmd):
-    return (["xvfb-run", "-a"] if shutil.which("xvfb-run") else []) + cmd
+    # start the search for a free display at a number of this process's own: xvfb-run -a
+    # alone starts at :99 for everyone and races other X servers started at the same moment
+    start = ["-n", str(100 + os.getpid() % 800)]
+    return (["xvfb-run", "-a", *start] if shutil.which("xvfb-run") else []) + cmd
+
+
+def _pvbatch(args, timeout=300):
+    """viz/paraview_render.py in pvbatch under xvfb-run; one retry for pvbatch aborting in
+    its OpenGL start-up (status 134, an X server lost to another one starting)."""
+    cmd = _xvfb(["pvbatch", str(REPO / "viz" / "paraview_render.py"), *map(str, args)])
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    if r.returncode == 134:
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    return r
 
 
 def _probe(pvd, tmp_path):
@@ -65,14 +79,7 @@ def test_pvbatch_renders_nonblank_png(synthetic_run, tmp_path):
     from PIL import Image
 
     out = tmp_path / "pv"
-    cmd = ["xvfb-run", "-a", "pvbatch", str(REPO / "viz" / "paraview_render.py"),
-           str(synthetic_run), "--out", str(out), "--every", "5", "--size", "480x270"]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
-    if r.returncode == 134:
-        # pvbatch aborting (SIGABRT) in its OpenGL start-up was seen once in a full suite
-        # while other X servers started on the same machine, never alone: one retry for
-        # that crash only; any error of the script itself still fails here
-        r = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
+    r = _pvbatch([synthetic_run, "--out", out, "--every", "5", "--size", "480x270"], timeout=180)
     assert r.returncode == 0, r.stderr[-2000:]
     pngs = sorted(out.glob("frame_*.png"))
     assert len(pngs) == 2
@@ -147,3 +154,91 @@ def test_pvpython_animates_every_thread_of_a_scene_as_named_blocks(tmp_path):
     for parts in info["blocks"].values():
         assert set(parts) == {"thread", "skeins", "spheres"}
         assert parts["thread"] == 32 and parts["skeins"] == 1 and parts["spheres"] > 100
+
+
+needs_pvbatch = pytest.mark.skipif(shutil.which("xvfb-run") is None or shutil.which("pvbatch") is None,
+                                   reason="pvbatch or xvfb-run not installed")
+
+
+@pytest.fixture(scope="module")
+def threads_run(tmp_path_factory):
+    """Three synthetic threads t0, t1, t2 (one .vtm per frame), 0.25 of their final length
+    apart in y, with point counts that differ between threads and change every frame."""
+    from filament.output.vtk_synthetic import write_synthetic_threads_run
+
+    return write_synthetic_threads_run(tmp_path_factory.mktemp("threads_run"), n_threads=3, n_frames=4)
+
+
+def _image(path):
+    from PIL import Image
+
+    return np.asarray(Image.open(path).convert("RGB")).astype(int)
+
+
+def _coloured(img):
+    """Pixels of a strong colour: the tubes and the legend, not grey text or skeins."""
+    return (img.max(axis=2) - img.min(axis=2)) > 60
+
+
+@needs_pvbatch
+def test_pvbatch_draws_every_thread_of_a_threads_run(threads_run, tmp_path):
+    """A run of several threads: every thread is drawn in its own colour as a band of its
+    own (three bands of coloured rows left of the legend), the label gives the total
+    length, not nan, and each frame is drawn although the point counts change."""
+    out = tmp_path / "pv"
+    r = _pvbatch([threads_run, "--out", out, "--size", "640x360"])
+    assert r.returncode == 0, r.stderr[-2000:]
+    pngs = sorted(out.glob("frame_*.png"))
+    assert len(pngs) == 4
+    for png in pngs[2:]:      # (earlier, the threads are shorter than their dots)
+        img = _image(png)
+        picture = _coloured(img[:, : int(0.8 * img.shape[1])])     # left of the legend
+        rows = picture.any(axis=1)
+        bands = int(np.count_nonzero(rows[1:] & ~rows[:-1]) + rows[0])
+        assert bands == 3, png
+        assert picture.sum() > 150
+        # each thread in its colour (tab10's first three)
+        for rgb in ((31, 119, 180), (255, 127, 14), (44, 160, 44)):
+            assert (np.abs(img - rgb).max(axis=2) < 40).sum() > 50, (png, rgb)
+
+
+@needs_pvbatch
+def test_pvbatch_colours_by_a_field_and_zooms_on_a_named_thread(threads_run, tmp_path):
+    out = tmp_path / "pv"
+    r = _pvbatch([threads_run, "--out", out, "--size", "640x360", "--every", "3",
+                  "--color", "tension", "--zoom", "t1"])
+    assert r.returncode == 0, r.stderr[-2000:]
+    img = _image(out / "frame_0001.png")
+    main, zoom = img[:, : int(0.75 * 640) - 2], img[:, int(0.75 * 640) + 2:]
+    # the tension's colours in the main view (blue and red), and the zoom's grey background
+    # holds t1's head skein and thread end (coloured pixels)
+    assert ((main[..., 0] - main[..., 2]) > 80).sum() > 30 and ((main[..., 2] - main[..., 0]) > 80).sum() > 30
+    assert _coloured(zoom).sum() > 30
+    assert np.median(zoom[:, :, 0]) < 250      # the zoom's own background
+
+
+@needs_pvbatch
+@pytest.mark.parametrize("args, code, message", [
+    (["--zoom", "nobody"], 2, "error: --zoom: no thread 'nobody' in the run; threads: t0, t1, t2"),
+    (["--color", "pressure"], 2, "error: --color: 'pressure' is not a point array of the threads"),
+])
+def test_pvbatch_refuses_bad_options_in_one_line(threads_run, tmp_path, args, code, message):
+    r = _pvbatch([threads_run, "--out", tmp_path / "pv", *args])
+    assert r.returncode == code
+    assert r.stderr.strip().splitlines()[-1].startswith(message), r.stderr[-2000:]
+    assert len([ln for ln in r.stderr.splitlines() if ln.startswith("error:")]) == 1
+
+
+@needs_pvbatch
+def test_pvbatch_fails_on_a_run_with_nothing_to_draw(tmp_path):
+    """Frames whose blocks hold no thread points (here: block names the script does not
+    know) give exit status 1 and one line, no blank pictures."""
+    from filament.output.vtk_synthetic import write_synthetic_threads_run
+
+    run = write_synthetic_threads_run(tmp_path / "run", n_threads=2, n_frames=2)
+    for vtm in (run / "frames").glob("*.vtm"):
+        vtm.write_text(vtm.read_text().replace('name="thread"', 'name="line"'))
+    r = _pvbatch([run, "--out", tmp_path / "pv"])
+    assert r.returncode == 1, r.stderr[-2000:]
+    assert "nothing to draw" in r.stderr.strip().splitlines()[-1]
+    assert not list((tmp_path / "pv").glob("*.png"))
