@@ -240,7 +240,7 @@ def test_several_threads_fill_the_view_and_each_has_its_colour_and_name(threads_
     img = np.asarray(Image.open(out / "frame_0003.png").convert("RGB"))
     from filament.output.render import _Scene, thread_colour
 
-    picture = img[:, : int((1 - _Scene.LEGEND_SHARE) * img.shape[1])]
+    picture = img[:, : int(0.85 * img.shape[1])]
     cols = np.flatnonzero(_coloured(picture).any(axis=0))
     rows = np.flatnonzero(_coloured(picture).any(axis=1))
     # fitted: in one direction the threads span most of the picture
@@ -250,7 +250,7 @@ def test_several_threads_fill_the_view_and_each_has_its_colour_and_name(threads_
         rgb = 255 * np.array(thread_colour(k, 3))
         near = (np.abs(picture.astype(int) - rgb).max(axis=2) < 40).sum()
         assert near > 200, k      # thread k's tube, in its colour
-    legend = img[:, int((1 - _Scene.LEGEND_SHARE) * img.shape[1]):]
+    legend = img[:, int(0.9 * img.shape[1]):]
     assert _coloured(legend).sum() > 100
     scene_names = None
     import pyvista as pv
@@ -282,14 +282,14 @@ def test_zoom_on_a_named_thread_and_colour_by_a_field(threads_run, tmp_path):
     assert np.allclose(zoom.camera.focal_point, head)
     assert zoom.actors["zlabel"].GetText(2).startswith("zoom: t2 head skein, R = ")
     assert "\u00b5m" in zoom.actors["zlabel"].GetText(2)
-    assert scene.pl.renderers[0].actors["bartitle"].GetText(2) == "curvature (1/m)"
+    assert scene.pl.renderers[0].actors["bartitle"].GetInput() == "curvature (1/m)"
     scene.close()
 
 
 @pytest.mark.parametrize("args, message", [
     (["--zoom", "t9"], "error: --zoom: no thread 't9' in the run; threads: t0, t1, t2"),
     (["--color", "pressure"], "error: --color: 'pressure' is not a point array of the threads"),
-    (["--view", "1,0,0,1"], "error: --view: expected X0,X1,Y0,Y1"),
+    (["--view", "1,0,0,1"], "error: --view: expected fit, all or X0,X1,Y0,Y1"),
     (["--zoom", "t1", "--no-zoom"], "error: --zoom and --no-zoom: give one"),
 ])
 def test_render_of_threads_refuses_bad_options_in_one_line(threads_run, tmp_path, capsys, args, message):

@@ -87,6 +87,11 @@ def _args(argv):
     p.add_argument("--zoom", metavar="NAME", help="zoom on the head skein of thread NAME")
     p.add_argument("--no-zoom", action="store_true", help="no zoom (a run of one thread has one)")
     p.add_argument("--no-legend", action="store_true", help="leave out the colour bar or legend")
+    p.add_argument("--times", metavar="T1,T2,...", help="only the frames nearest these times (s)")
+    p.add_argument("--view", default="fit", metavar="fit|all|X0,X1,Y0,Y1",
+                   help="fit (default): each frame fitted to its threads, from 10 threads on "
+                        "leaving out the few carried far from the others; all: every thread; "
+                        "X0,X1,Y0,Y1: that region (m) in every frame")
     return p.parse_args(argv)
 
 
@@ -198,20 +203,64 @@ def _colour_range(lo, hi, field):
     return lo, hi
 
 
-def _fit(blocks):
-    """Bounds (x0, x1, y0, y1, z0, z1) of every thread point and live skein sphere, or None."""
-    b = [math.inf, -math.inf] * 3
-    seen = False
-    for _, th, sk in blocks:
-        if th is not None and th.GetNumberOfPoints():
-            tb = th.GetBounds()
-            for i in range(3):
-                b[2 * i], b[2 * i + 1] = min(b[2 * i], tb[2 * i]), max(b[2 * i + 1], tb[2 * i + 1])
-            seen = True
-        for c, r in _skeins(sk):
-            for i in range(3):
-                b[2 * i], b[2 * i + 1] = min(b[2 * i], c[i] - r), max(b[2 * i + 1], c[i] + r)
-    return b if seen else None
+#: from this many threads on, the fitted view leaves out threads far from the others
+FIT_OUTLIERS_FROM = 10
+
+
+def _box(th, sk):
+    """Bounds [x0, x1, y0, y1, z0, z1] of a thread's points and live skein spheres, or None."""
+    if th is None or not th.GetNumberOfPoints():
+        return None
+    b = list(th.GetBounds())
+    for c, r in _skeins(sk):
+        for i in range(3):
+            b[2 * i], b[2 * i + 1] = min(b[2 * i], c[i] - r), max(b[2 * i + 1], c[i] + r)
+    return b
+
+
+def _quantile(values, q):
+    v = sorted(values)
+    x = q * (len(v) - 1)
+    i = int(math.floor(x))
+    return v[i] + (v[min(i + 1, len(v) - 1)] - v[i]) * (x - i)
+
+
+def in_view(boxes, spread=1.0):
+    """Which threads the fitted view holds: all for fewer than FIT_OUTLIERS_FROM; else those
+    whose centre lies within ``spread`` times the box of the 10 %-90 % quantiles of the
+    centres, around it (as ``filament.output.render.in_view``)."""
+    have = [b is not None for b in boxes]
+    if sum(have) < FIT_OUTLIERS_FROM:
+        return have
+    centres = [((b[0] + b[1]) / 2, (b[2] + b[3]) / 2) for b in boxes if b is not None]
+    lo, hi = [], []
+    for i in range(2):
+        q0, q1 = _quantile([c[i] for c in centres], 0.1), _quantile([c[i] for c in centres], 0.9)
+        lo.append(q0)
+        hi.append(q1)
+    size = [hi[i] - lo[i] for i in range(2)]
+    big = max(size) if max(size) > 0 else 1.0
+    size = [x if x > 0 else big for x in size]
+    keep = []
+    for b in boxes:
+        if b is None:
+            keep.append(False)
+            continue
+        c = ((b[0] + b[1]) / 2, (b[2] + b[3]) / 2)
+        keep.append(all(lo[i] - spread * size[i] <= c[i] <= hi[i] + spread * size[i] for i in range(2)))
+    return keep
+
+
+def _fit(blocks, rule="fit"):
+    """``(bounds, outside)``: the bounds (x0, x1, y0, y1, z0, z1) of the threads the view
+    holds (None: no thread has points) and how many it leaves out."""
+    boxes = [_box(th, sk) for _, th, sk in blocks]
+    keep = in_view(boxes) if rule == "fit" else [b is not None for b in boxes]
+    kept = [b for b, k in zip(boxes, keep) if k]
+    if not kept:
+        return None, 0
+    b = [min(x[i] for x in kept) if i % 2 == 0 else max(x[i] for x in kept) for i in range(6)]
+    return b, sum(1 for x, k in zip(boxes, keep) if x is not None and not k)
 
 
 def _zoom_target(blocks, name):
@@ -278,6 +327,20 @@ def main(argv):
         raise Refused("error: --size: expected WxH, got %r" % a.size)
     if a.every < 1:
         raise Refused("error: --every: must be >= 1")
+    fixed = None
+    if a.view not in ("fit", "all"):
+        try:
+            fixed = [float(v) for v in a.view.split(",")]
+            assert len(fixed) == 4 and fixed[1] > fixed[0] and fixed[3] > fixed[2]
+        except (ValueError, AssertionError):
+            raise Refused("error: --view: expected fit, all or X0,X1,Y0,Y1 in m with X0 < X1 and "
+                          "Y0 < Y1, got %r" % a.view)
+    wanted = None
+    if a.times:
+        try:
+            wanted = [float(v) for v in a.times.split(",")]
+        except ValueError:
+            raise Refused("error: --times: expected T1,T2,... in s, got %r" % a.times)
     several = names is not None
     color = a.color or ("thread" if several else "tension")
     if a.zoom is not None and not several:
@@ -466,13 +529,24 @@ def main(argv):
     aspect = w_main / height
     legend_room = LEGEND_SHARE if (legend_lut is not None and not a.no_legend) else 0.0
     written = 0
-    for k, t in enumerate(times[:: a.every]):
+    # paraview.simple.Render resets the camera on its first call: make that call here, so
+    # that every frame is drawn with the camera set for it below
+    for v in views:
+        Render(v)
+    if wanted is not None:
+        chosen = sorted({min(range(len(times)), key=lambda i: abs(times[i] - w)) for w in wanted})
+    else:
+        chosen = list(range(0, len(times), a.every))
+    for k, i in enumerate(chosen):
+        t = times[i]
         reader.UpdatePipeline(t)
         blocks = _blocks(servermanager.Fetch(reader), names)
-        b = _fit(blocks)
+        b, outside = _fit(blocks, a.view if fixed is None else "all")
+        if b is not None and fixed is not None:
+            b = [fixed[0], fixed[1], fixed[2], fixed[3], b[4], b[5]]
         if b is None or not all(math.isfinite(x) for x in b):
             raise Refused("error: frame %d (t = %.6g s) has no thread points: nothing to draw "
-                          "(blocks read: %s)" % (k * a.every, t, ", ".join(str(n) for n, _, _ in blocks)), 1)
+                          "(blocks read: %s)" % (i, t, ", ".join(str(n) for n, _, _ in blocks)), 1)
         for v in views:
             v.ViewTime = t
         size = max(b[1] - b[0], b[3] - b[2], b[5] - b[4], 1e-12)
@@ -485,6 +559,8 @@ def main(argv):
         Ls = [_field(th, "L") for _, th, _ in blocks]
         if several:
             what = "%d threads, total L = %s" % (len(names), _fmt_length(sum(x for x in Ls if x == x)))
+            if outside:
+                what += " (%d outside the view)" % outside
         else:
             what = "L = %s" % _fmt_length(Ls[0])
         label.Text = "t = %.4g s    %s    view %s wide" % (t, what, _fmt_length(view_w))
@@ -506,7 +582,7 @@ def main(argv):
         drawn = sum(tube.GetDataInformation().GetNumberOfPoints() for tube in tubes)
         if drawn == 0:
             raise Refused("error: frame %d (t = %.6g s): the thread tubes are empty, nothing to "
-                          "draw" % (k * a.every, t), 1)
+                          "draw" % (i, t), 1)
         path = os.path.join(a.out, "frame_%04d.png" % k)
         if zview is not None:
             Render(view)

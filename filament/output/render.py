@@ -55,9 +55,11 @@ def add_arguments(p) -> None:
                         "a run of one thread has the zoom on its head skein unless --no-zoom)")
     p.add_argument("--no-zoom", action="store_true", help="leave out the zoom panel")
     p.add_argument("--no-legend", action="store_true", help="leave out the colour bar or legend")
-    p.add_argument("--view", metavar="X0,X1,Y0,Y1",
-                   help="the region shown (m), the same in every frame; default: fitted to every "
-                        "thread and skein of each frame")
+    p.add_argument("--view", default="fit", metavar="fit|all|X0,X1,Y0,Y1",
+                   help="the region shown: fit (default) fits each frame to its threads and skeins, "
+                        "from 10 threads on leaving out the few carried far from the others (the "
+                        "label counts them); all: every thread; X0,X1,Y0,Y1: that region in m in "
+                        "every frame (write --view=X0,... when X0 is negative)")
     p.add_argument("--cells", action="store_true",
                    help="draw the cell boundaries of a cellular flow (from RUN/scene.toml)")
     p.add_argument("--plots", action="store_true", help="also write L(t), R(t), tension plots")
@@ -214,6 +216,27 @@ def cell_lines(scene: dict, lo, hi) -> list[tuple[tuple[float, float], tuple[flo
     return segs
 
 
+#: from this many threads on, the fitted view leaves out threads far from the others
+FIT_OUTLIERS_FROM = 10
+
+
+def in_view(boxes, spread: float = 1.0) -> list[bool]:
+    """Which threads (boxes (lo, hi), or None for a thread without points) the fitted view
+    holds: all of them for fewer than ``FIT_OUTLIERS_FROM``; else those whose centre lies
+    within ``spread`` times the box of the 10 %-90 % quantiles of the centres, around that
+    box, so that a few threads carried far away do not shrink all the others to dots."""
+    have = [b is not None for b in boxes]
+    if sum(have) < FIT_OUTLIERS_FROM:
+        return have
+    centres = np.array([0.5 * (b[0] + b[1]) for b in boxes if b is not None])[:, :2]
+    q_lo, q_hi = np.quantile(centres, 0.1, axis=0), np.quantile(centres, 0.9, axis=0)
+    size = q_hi - q_lo
+    size = np.where(size > 0, size, np.max(size) if np.max(size) > 0 else 1.0)
+    lo, hi = q_lo - spread * size, q_hi + spread * size
+    return [b is not None and bool(np.all((0.5 * (b[0] + b[1])[:2] >= lo) & (0.5 * (b[0] + b[1])[:2] <= hi)))
+            for b in boxes]
+
+
 class _Scene:
     """A pyvista plotter drawing one frame at a time (overview + optional zoom panel).
 
@@ -227,7 +250,7 @@ class _Scene:
     # the colour bar, in the main panel's normalised coordinates; its title sits to its left
     BAR = dict(position_x=0.32, position_y=0.03, width=0.36, height=0.06)
     ZOOM_WEIGHT = 0.25   # share of the window width the zoom panel takes
-    LEGEND_SHARE = 0.14  # share of the main panel's width the thread legend takes
+    LEGEND_SHARE = 0.14  # the most of the main panel's width one legend column takes
     LEGEND_ROWS = 26     # names per legend column
 
     def __init__(self, pv, size, clim, zoom, names=None, color="tension", legend=True,
@@ -239,7 +262,9 @@ class _Scene:
         self.zoom = bool(zoom)
         self.zoom_name = zoom if isinstance(zoom, str) else None
         self.legend = legend
-        self.fixed_view = view
+        self.fixed_view = view if view not in ("fit", "all") else None
+        self.fit = view if view in ("fit", "all") else "fit"
+        self.outside = 0
         self.cells = list(cells)
         w = self.ZOOM_WEIGHT
         kw = dict(shape=(1, 2), col_weights=[1 - w, w], border=False) if self.zoom else {}
@@ -253,11 +278,17 @@ class _Scene:
         self._legend = False
 
     @property
+    def legend_column(self) -> float:
+        """The width of one legend column, a share of the main panel's width."""
+        longest = max((len(n) for n in self.names or []), default=1)
+        return min(self.LEGEND_SHARE, (40 + 11 * longest) / self._panel_px(0)[0])
+
+    @property
     def legend_room(self) -> float:
         if self.color != "thread" or not self.legend or self.names is None:
             return 0.0
         cols = -(-len(self.names) // self.LEGEND_ROWS)
-        return self.LEGEND_SHARE * cols
+        return self.legend_column * cols
 
     def _panel_px(self, col: int) -> tuple[float, float]:
         w, h = self.pl.window_size
@@ -301,16 +332,13 @@ class _Scene:
                 x0, x1, y0, y1 = self.fixed_view
                 lo, hi = np.array([x0, y0, 0.0]), np.array([x1, y1, 0.0])
             else:
-                pts = [np.asarray(th.points) for th in threads if th.n_points]
-                pts += [np.asarray(sk.points) for sk in skeins if sk.n_points]
-                allp = np.concatenate(pts) if pts else np.zeros((1, 3))
-                lo, hi = allp.min(0), allp.max(0)
-                for sk in skeins:
-                    live = self._live(sk)
-                    if len(live):
-                        r = np.asarray(sk.point_data["radius"])[live][:, None]
-                        lo = np.minimum(lo, (np.asarray(sk.points)[live] - r).min(0))
-                        hi = np.maximum(hi, (np.asarray(sk.points)[live] + r).max(0))
+                boxes = [self._box(th, skeins[k] if k < len(skeins) else None)
+                         for k, th in enumerate(threads)]
+                keep = in_view(boxes) if self.fit == "fit" else [b is not None for b in boxes]
+                self.outside = sum(1 for b, k in zip(boxes, keep) if b is not None and not k)
+                kept = [b for b, k in zip(boxes, keep) if k] or [(np.zeros(3), np.zeros(3))]
+                lo = np.min([b[0] for b in kept], axis=0)
+                hi = np.max([b[1] for b in kept], axis=0)
             center, half_h = fit_view(lo, hi, aspect, right=0.97 - self.legend_room)
             if self.cells and col == 0:
                 self._cells(center, half_h * aspect, half_h, names)
@@ -358,6 +386,18 @@ class _Scene:
         pl.renderer.ResetCameraClippingRange()
         return half_h
 
+    def _box(self, th, sk):
+        """(lo, hi) of a thread's points and its live skeins' spheres, or None (no points)."""
+        pts = [np.asarray(th.points)] if th.n_points else []
+        live = self._live(sk)
+        if live:
+            c, r = np.asarray(sk.points)[live], np.asarray(sk.point_data["radius"])[live][:, None]
+            pts += [c - r, c + r]
+        if not pts:
+            return None
+        allp = np.concatenate(pts)
+        return allp.min(0), allp.max(0)
+
     @staticmethod
     def _live(sk) -> list[int]:
         """The skeins of a skeins mesh not yet depleted (radius > 0)."""
@@ -400,7 +440,7 @@ class _Scene:
         cols = -(-n // self.LEGEND_ROWS)
         rows = -(-n // cols)
         x_right = 0.99
-        width = self.LEGEND_SHARE * 0.95
+        width = self.legend_column * 0.95
         square = self.pv.PolyData(np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float),
                                   faces=[4, 0, 1, 2, 3])
         for c in range(cols):
@@ -410,10 +450,12 @@ class _Scene:
             for i, k in enumerate(chunk):
                 box.SetEntry(i, square, names[k], list(thread_colour(k, n)))
             box.GetEntryTextProperty().SetColor(0.1, 0.1, 0.1)
-            box.SetUseBackground(False)
+            box.SetUseBackground(True)       # over the cell lines
+            box.SetBackgroundColor(1.0, 1.0, 1.0)
             box.SetBorder(False)
+            box.SetPadding(2)
             height = min(0.8, 0.8 * len(chunk) / self.LEGEND_ROWS * 1.0 + 0.03)
-            x0 = x_right - (cols - c) * self.LEGEND_SHARE
+            x0 = x_right - (cols - c) * self.legend_column
             box.GetPositionCoordinate().SetCoordinateSystemToNormalizedViewport()
             box.GetPositionCoordinate().SetValue(x0, FIT_TOP - height)
             box.GetPosition2Coordinate().SetCoordinateSystemToNormalizedViewport()
@@ -455,6 +497,8 @@ class _Scene:
         Ls = [float(th.field_data["L"][0]) if "L" in th.field_data else float("nan") for th in threads]
         what = f"{len(threads)} threads, total L = {_fmt_length(sum(Ls))}" if several \
             else f"L = {_fmt_length(Ls[0])}"
+        if self.outside:
+            what += f" ({self.outside} outside the view)"
         pl.add_text(f"t = {t:.4g} s    {what}    view {_fmt_length(main_width)} wide",
                     position="upper_left", font_size=11, color="black", name="label", render=False)
         if self.zoom:
@@ -567,13 +611,13 @@ def main(args) -> int:
             return _refuse(f"--color-range: expected run, frame or LO,HI with LO < HI, "
                            f"got {args.color_range!r}")
         color_range = (lo, hi)
-    view = None
-    if args.view:
+    view = args.view
+    if view not in ("fit", "all"):
         try:
             view = tuple(float(v) for v in args.view.split(","))
             assert len(view) == 4 and all(map(np.isfinite, view)) and view[1] > view[0] and view[3] > view[2]
         except (ValueError, AssertionError):
-            return _refuse(f"--view: expected X0,X1,Y0,Y1 in m with X0 < X1 and Y0 < Y1, got {args.view!r}")
+            return _refuse(f"--view: expected fit, all or X0,X1,Y0,Y1 in m with X0 < X1 and Y0 < Y1, got {args.view!r}")
     if args.zoom is not None and args.no_zoom:
         return _refuse("--zoom and --no-zoom: give one")
     frames = load_frames(run)
