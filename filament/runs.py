@@ -4,7 +4,7 @@
 >>> run.history["t"], run.history["L"]                    # numpy arrays, one per column
 >>> run.summary["t50"], run.scene["thread"]["radius"]
 >>> mesh = run.frames[-1]                                 # a pyvista.MultiBlock
->>> mesh["thread"].point_data["tension"], mesh["skein-head"]
+>>> mesh["thread"].point_data["tension"], mesh["spheres"]
 
 Frames are read from ``frames.pvd`` + ``frames/*.vtp`` or from ``frames.xdmf`` +
 ``frames.h5`` (``output.format = "xdmf"``), whichever the run has, one frame at a
@@ -13,10 +13,14 @@ blocks
 
 * ``"thread"``: the centreline polyline with its point arrays (``tension``,
   ``arclength``, ``velocity``, ...) and field data (``TimeValue``, ``L``, ...);
-* ``"skeins"``: one point per skein with ``radius``, ``velocity``, ``skein_id``;
-* ``"skein-<end>"`` (``"skein-head"``, ``"skein-tail"``): each skein as a sphere
-  surface of its radius, for skeins not yet depleted.
+* ``"skeins"``: one point per skein with ``radius``, ``velocity``, ``skein_id``, and the
+  field ``skein_names`` (``skein_id`` -> the end it belongs to); no points once every
+  skein is depleted;
+* ``"spheres"``: every skein not yet depleted as a sphere surface of its radius, one data
+  set, with the point arrays ``radius`` and ``skein_id``.
 
+These are the names of the frame files' parts (docs/output.md, "Block names"), so ParaView,
+pyvista reading a frame's files and this reader show the same blocks.
 A run of several threads (``[[threads]]``) has a block per thread, by name, each holding
 the blocks above (``run.frames[-1]["a"]["thread"]``); ``history`` then has a ``thread``
 column of names (:meth:`Run.thread_history` gives one thread's rows), ``run.threads`` the
@@ -171,6 +175,7 @@ def frame_multiblock(arrays: dict):
         thread.field_data[k] = np.atleast_1d(v)
     blocks = {"thread": thread}
     sk = arrays["skeins"]
+    skeins, spheres = pv.PolyData(), pv.PolyData()
     if sk is not None:
         pts = sk["points"]
         skeins = pv.PolyData(pts)
@@ -178,14 +183,22 @@ def frame_multiblock(arrays: dict):
             skeins.point_data[k] = v
         for k, v in sk["field_data"].items():
             skeins.field_data[k] = np.atleast_1d(np.asarray(v))
-        blocks["skeins"] = skeins
-        for j, name in enumerate(_skein_names(sk)):
-            radius = float(sk["point_data"]["radius"][j])
-            p, conn, _ = sphere_mesh(pts[j], radius)
-            faces = np.column_stack([np.full(len(conn) // 3, 3), conn.reshape(-1, 3)]).ravel()
-            sphere = pv.PolyData(p, faces=faces)
-            sphere.point_data["radius"] = np.full(len(p), radius)
-            blocks[f"skein-{name}"] = sphere
+        # every skein's sphere surface in one data set, as the frame files' spheres part
+        radius = np.asarray(sk["point_data"]["radius"], float)
+        pieces, ids = [], []
+        for j in range(len(pts)):
+            if radius[j] > 0.0:
+                p, conn, _ = sphere_mesh(pts[j], radius[j])
+                faces = np.column_stack([np.full(len(conn) // 3, 3), conn.reshape(-1, 3)]).ravel()
+                sphere = pv.PolyData(p, faces=faces)
+                sphere.point_data["radius"] = np.full(len(p), radius[j])
+                sphere.point_data["skein_id"] = np.full(len(p), j, dtype=np.int64)
+                pieces.append(sphere)
+        if pieces:
+            spheres = pieces[0].merge(pieces[1:]) if len(pieces) > 1 else pieces[0]
+        spheres.field_data["skein_names"] = np.array(_skein_names(sk))
+    blocks["skeins"] = skeins
+    blocks["spheres"] = spheres
     return pv.MultiBlock(blocks)
 
 

@@ -53,7 +53,7 @@ def test_frames_are_named_pyvista_blocks_matching_the_files(engine_runs):
     assert len(run.frames) == len(run.times) >= 10
     frame = run.frames[3]
     assert isinstance(frame, pv.MultiBlock)
-    assert frame.keys() == ["thread", "skeins", "skein-head"]
+    assert frame.keys() == ["thread", "skeins", "spheres"]     # as the files' parts
     thread = frame["thread"]
     assert thread.n_points == 32 and thread.n_cells == 1  # one polyline
     ref = pv.read(run.path / "frames" / "thread_000003.vtp")
@@ -63,10 +63,11 @@ def test_frames_are_named_pyvista_blocks_matching_the_files(engine_runs):
     # the skein sphere has the skein's radius around its centre
     sk = frame["skeins"]
     r = float(sk["radius"][0])
-    d = np.linalg.norm(frame["skein-head"].points - sk.points[0], axis=1)
+    d = np.linalg.norm(frame["spheres"].points - sk.points[0], axis=1)
     np.testing.assert_allclose(d, r, rtol=1e-12)
     assert thread.field_data["L"][0] == pytest.approx(run.history["L"][3], rel=1e-15)
-    assert "skein-head" not in run.frames[-1].keys()  # depleted: no skein left
+    last = run.frames[-1]   # depleted: no skein left, the blocks are still there, empty
+    assert last.keys() == ["thread", "skeins", "spheres"] and last["spheres"].n_points == 0
     with pytest.raises(IndexError):
         run.frames[len(run.frames)]
 
@@ -104,6 +105,6 @@ def test_example_notebook_runs_and_plots(tmp_path, engine_runs):
     r = subprocess.run([sys.executable, str(EXAMPLE)], cwd=tmp_path, capture_output=True, text=True,
                        timeout=600, env=env)
     assert r.returncode == 0, r.stderr[-3000:]
-    assert "blocks: ['thread', 'skeins', 'skein-head']" in r.stdout
+    assert "blocks: ['thread', 'skeins', 'spheres']" in r.stdout
     img = np.asarray(Image.open(tmp_path / "load_and_plot.png").convert("RGB"), float)
     assert img.shape[0] > 300 and img.std() > 20

@@ -73,7 +73,8 @@ def test_xdmf_and_vtp_series_load_to_the_same_frames(runs):
     np.testing.assert_array_equal(vtp.times, xd.times)
     for i in (0, 3, 5):
         a, b = vtp.frames[i], xd.frames[i]
-        assert a.keys() == b.keys() == ["thread", "skeins", "skein-tail", "skein-head"]
+        assert a.keys() == b.keys() == ["thread", "skeins", "spheres"]
+        np.testing.assert_array_equal(a["spheres"]["skein_id"], b["spheres"]["skein_id"])
         np.testing.assert_array_equal(a["thread"].points, b["thread"].points)
         for name in ARRAYS:
             np.testing.assert_array_equal(a["thread"].point_data[name], b["thread"].point_data[name])

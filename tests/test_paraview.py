@@ -200,6 +200,11 @@ def test_pvbatch_draws_every_thread_of_a_threads_run(threads_run, tmp_path):
         # each thread in its colour (tab10's first three)
         for rgb in ((31, 119, 180), (255, 127, 14), (44, 160, 44)):
             assert (np.abs(img - rgb).max(axis=2) < 40).sum() > 50, (png, rgb)
+    # a frame drawn first (here alone) has the camera fitted to it, as it has in the series
+    alone = tmp_path / "alone"
+    r = _pvbatch([threads_run, "--out", alone, "--size", "640x360", "--times", "1"])
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert np.abs(_image(alone / "frame_0000.png") - _image(pngs[-1])).max() <= 2
 
 
 @needs_pvbatch
@@ -220,7 +225,7 @@ def test_pvbatch_colours_by_a_field_and_zooms_on_a_named_thread(threads_run, tmp
 @needs_pvbatch
 @pytest.mark.parametrize("args, code, message", [
     (["--zoom", "nobody"], 2, "error: --zoom: no thread 'nobody' in the run; threads: t0, t1, t2"),
-    (["--color", "pressure"], 2, "error: --color: 'pressure' is not a point array of the threads"),
+    (["--color", "pressure"], 2, "error: --color: 'pressure' is not a point array or frame value of the threads"),
 ])
 def test_pvbatch_refuses_bad_options_in_one_line(threads_run, tmp_path, args, code, message):
     r = _pvbatch([threads_run, "--out", tmp_path / "pv", *args])
@@ -242,3 +247,57 @@ def test_pvbatch_fails_on_a_run_with_nothing_to_draw(tmp_path):
     assert r.returncode == 1, r.stderr[-2000:]
     assert "nothing to draw" in r.stderr.strip().splitlines()[-1]
     assert not list((tmp_path / "pv").glob("*.png"))
+
+
+NAMES_PROBE = textwrap.dedent("""
+    import json, sys
+    from paraview.simple import OpenDataFile, servermanager
+    def tree(d):
+        out = {}
+        for i in range(d.GetNumberOfBlocks()):
+            b = d.GetBlock(i)
+            name = d.GetMetaData(i).Get(d.NAME())
+            if b is not None and b.IsA("vtkMultiBlockDataSet") and b.GetNumberOfBlocks() == 1 \\
+                    and not b.GetMetaData(0).Get(d.NAME()):
+                b = b.GetBlock(0)       # the .pvd reader's wrapper around one part
+            out[name] = tree(b) if b is not None and b.IsA("vtkMultiBlockDataSet") else b.GetNumberOfPoints()
+        return out
+    result = {}
+    for path in sys.argv[1:]:
+        r = OpenDataFile(path)
+        r.UpdatePipelineInformation()
+        times = list(r.TimestepValues) if path.endswith(".pvd") else []
+        r.UpdatePipeline(times[-1]) if times else r.UpdatePipeline()
+        result[path] = tree(servermanager.Fetch(r))
+    print("JSON" + json.dumps(result))
+""")
+
+
+def test_block_names_are_the_same_in_paraview_pyvista_and_load_run(synthetic_run, threads_run, tmp_path):
+    """One naming: ParaView shows the blocks thread, skeins, spheres (under the thread's name
+    for a run of several threads), with the point counts load_run and pyvista read."""
+    import pyvista as pv
+
+    import filament
+
+    script = tmp_path / "names.py"
+    script.write_text(NAMES_PROBE)
+    vtm = sorted((threads_run / "frames").glob("frame_*.vtm"))[-1]
+    paths = [str(synthetic_run / "frames.pvd"), str(threads_run / "frames.pvd"), str(vtm)]
+    r = subprocess.run(_xvfb(["pvpython", str(script), *paths]), capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    seen = json.loads(r.stdout.split("JSON", 1)[1])
+    parts = ["thread", "skeins", "spheres"]
+
+    one = filament.load_run(synthetic_run).frames[-1]
+    assert list(seen[paths[0]]) == one.keys() == parts
+    assert [seen[paths[0]][k] for k in parts] == [one[k].n_points for k in parts]
+
+    several = filament.load_run(threads_run).frames[-1]
+    read = pv.read(vtm)
+    for tree in (seen[paths[1]], seen[paths[2]]):
+        assert list(tree) == several.keys() == read.keys() == ["t0", "t1", "t2"]
+        for name in tree:
+            assert list(tree[name]) == several[name].keys() == read[name].keys() == parts
+            assert [tree[name][k] for k in parts] == [several[name][k].n_points for k in parts] \
+                == [read[name][k].n_points for k in parts]

@@ -288,7 +288,7 @@ def test_zoom_on_a_named_thread_and_colour_by_a_field(threads_run, tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (["--zoom", "t9"], "error: --zoom: no thread 't9' in the run; threads: t0, t1, t2"),
-    (["--color", "pressure"], "error: --color: 'pressure' is not a point array of the threads"),
+    (["--color", "pressure"], "error: --color: 'pressure' is not a point array or frame value of the threads"),
     (["--view", "1,0,0,1"], "error: --view: expected fit, all or X0,X1,Y0,Y1"),
     (["--zoom", "t1", "--no-zoom"], "error: --zoom and --no-zoom: give one"),
 ])

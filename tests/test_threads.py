@@ -277,8 +277,8 @@ def test_load_run_reads_the_threads(fixed_runs):
         np.testing.assert_array_equal(hb[column], single.history[column])
     frame = run.frames[-1]
     assert frame.keys() == ["a", "b"]
-    # b's skein is gone (no sphere block), a's last frame is its depletion
-    assert "skein-head" not in frame["b"].keys() and "thread" in frame["b"].keys()
+    # b's skein is gone (an empty spheres block), a's last frame is its depletion
+    assert frame["b"].keys() == ["thread", "skeins", "spheres"] and frame["b"]["spheres"].n_points == 0
     np.testing.assert_array_equal(frame["b"]["thread"].points, single.frames[-1]["thread"].points)
     with pytest.raises(KeyError, match="no thread 'c'"):
         run.thread_history("c")

@@ -123,3 +123,34 @@ def test_flow_grid(tmp_path):
     assert g.dimensions == (5, 9, 1)
     np.testing.assert_allclose(g.point_data["velocity"][:, 0], g.points[:, 1])
     np.testing.assert_allclose(g.point_data["speed"], np.abs(g.points[:, 1]))
+
+
+def test_one_block_naming_in_the_files_pyvista_and_load_run(synthetic_run, tmp_path):
+    """The parts are named thread, skeins, spheres in frames.pvd, in each .vtm of a run of
+    several threads (under the thread's name), by filament.load_run and by pyvista reading
+    a .vtm; the spheres block holds the same sphere surfaces as the files' spheres part."""
+    import pyvista as pv
+
+    import filament
+    from filament.output.vtk_synthetic import write_synthetic_threads_run
+
+    parts = ["thread", "skeins", "spheres"]
+    pvd = read_pvd(synthetic_run / "frames.pvd")
+    assert [ET.parse(synthetic_run / "frames.pvd").getroot().findall(".//DataSet")[k].get("name")
+            for k in range(3)] == parts
+    frame = filament.load_run(synthetic_run).frames[2]
+    assert frame.keys() == parts
+    files = {e["part"]: synthetic_run / e["file"] for e in pvd if e["timestep"] == pvd[6]["timestep"]}
+    spheres = pv.read(files[2])
+    np.testing.assert_array_equal(frame["spheres"].points, spheres.points)
+    np.testing.assert_array_equal(frame["spheres"]["skein_id"], spheres["skein_id"])
+    assert list(frame["spheres"].field_data["skein_names"]) == ["tail", "head"]
+    # pyvista's own .pvd reader ignores the names: it numbers the parts in their order
+    # (docs/output.md says so and points to load_run)
+    assert pv.read(synthetic_run / "frames.pvd").keys() == ["Block-00", "Block-01", "Block-02"]
+
+    run = write_synthetic_threads_run(tmp_path / "threads", n_threads=2, n_frames=2)
+    vtm = sorted((run / "frames").glob("frame_*.vtm"))[-1]
+    for mesh in (pv.read(vtm), filament.load_run(run).frames[-1], pv.read(run / "frames.pvd")[0]):
+        assert mesh.keys() == ["t0", "t1"]
+        assert all(mesh[n].keys() == parts for n in ("t0", "t1"))

@@ -49,7 +49,7 @@ ROUND_OFF_TENSION = 1e-6
 BAR_X, BAR_Y, BAR_LENGTH = 0.3, 0.02, 0.4
 ZOOM_SHARE = 0.25        # share of the image width the zoom view takes
 LEGEND_SHARE = 0.16      # share of the main view's width kept free for the thread legend
-UNITS = {"tension": "N", "curvature": "1/m", "arclength": "m", "material_age": "s",
+UNITS = {"L": "m", "tension": "N", "curvature": "1/m", "arclength": "m", "material_age": "s",
          "velocity": "m/s", "drag": "N/m"}
 TAB10 = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
          "#7f7f7f", "#bcbd22", "#17becf"]
@@ -84,6 +84,7 @@ def _args(argv):
     p.add_argument("--color", "--colour", dest="color", default=None,
                    help="thread: a colour per thread (default for several threads); or a point "
                         "array: tension (default for one thread), curvature, arclength, ...")
+    p.add_argument("--log", action="store_true", help="a logarithmic colour scale (e.g. --color L)")
     p.add_argument("--zoom", metavar="NAME", help="zoom on the head skein of thread NAME")
     p.add_argument("--no-zoom", action="store_true", help="no zoom (a run of one thread has one)")
     p.add_argument("--no-legend", action="store_true", help="leave out the colour bar or legend")
@@ -181,10 +182,27 @@ def _skeins(sk):
 
 
 def _point_range(th, field):
-    a = th.GetPointData().GetArray(field) if th is not None else None
-    if a is None or not th.GetNumberOfPoints():
+    """The range of a point array (vectors: of their magnitude) or frame value of a thread."""
+    if th is None or not th.GetNumberOfPoints():
         return None
+    a = th.GetPointData().GetArray(field)
+    if a is None:
+        a = th.GetFieldData().GetArray(field)
+        if a is None or not a.GetNumberOfTuples():
+            return None
+        return a.GetValue(0), a.GetValue(0)
     return a.GetRange(-1 if a.GetNumberOfComponents() > 1 else 0)
+
+
+def _numbers(th):
+    """The names of a thread's point arrays and of its numeric frame values (field data)."""
+    pd, fd = th.GetPointData(), th.GetFieldData()
+    have = {pd.GetArrayName(i) for i in range(pd.GetNumberOfArrays())}
+    for i in range(fd.GetNumberOfArrays()):
+        a = fd.GetArray(i)      # None for a string array
+        if a is not None and a.GetNumberOfTuples() == 1:
+            have.add(fd.GetArrayName(i))
+    return have
 
 
 def _colour_range(lo, hi, field):
@@ -373,9 +391,10 @@ def main(argv):
         for _, th, _ in blocks:
             if th is None:
                 continue
-            pd = th.GetPointData()
-            have = {pd.GetArrayName(i) for i in range(pd.GetNumberOfArrays())}
+            have = _numbers(th)
             fields = have if fields is None else fields & have
+            point_field = color in {th.GetPointData().GetArrayName(i)
+                                    for i in range(th.GetPointData().GetNumberOfArrays())}
             if color != "thread" and color in have:
                 r = _point_range(th, color)
                 if r is not None:
@@ -383,8 +402,12 @@ def main(argv):
     if fields is None:
         raise Refused("error: run: %s: no thread block in any frame (nothing to draw)" % pvd, 1)
     if color != "thread" and color not in fields:
-        raise Refused("error: --color: %r is not a point array of the threads; use thread or one "
-                      "of %s" % (color, ", ".join(sorted(fields))))
+        raise Refused("error: --color: %r is not a point array or frame value of the threads; use "
+                      "thread or one of %s" % (color, ", ".join(sorted(fields))))
+    if a.log and color == "thread":
+        raise Refused("error: --log: needs --color FIELD (a colour per thread has no scale)")
+    if a.log and not lo > 0:
+        raise Refused("error: --log: the colour range of %s reaches %.3g, not above 0" % (color, lo))
     lo, hi = _colour_range(lo, hi, color)
 
     w_main = int(round(width * (1 - ZOOM_SHARE))) if zoom_name is not None else width
@@ -433,9 +456,14 @@ def main(argv):
                 rep.ColorArrayName = ["POINTS", ""]
                 rep.DiffuseColor = rep.AmbientColor = thread_colour(k, len(selectors))
             else:
-                ColorBy(rep, ("POINTS", color))
+                ColorBy(rep, ("POINTS" if point_field else "FIELD", color))
                 rep.SetScalarBarVisibility(v, False)
 
+    if color != "thread":   # ColorBy may have rescaled it to the data of the time it was called at
+        lut.RescaleTransferFunction(lo, hi)
+        if a.log:   # the preset's colours spread evenly over the decades
+            lut.MapControlPointsToLogSpace()
+            lut.UseLogScale = 1
     skeins = ExtractBlock(Input=reader, Selectors=sk_selectors)
     live = Threshold(Input=skeins)
     live.Scalars = ["POINTS", "radius"]

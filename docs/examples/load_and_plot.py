@@ -59,7 +59,7 @@ print(f"t50 = {summary['t50']:.4g} s, t_dep = {summary['t_dep']:.4g} s")
 run = filament.load_run(out)
 print(sorted(run.history)[:6], "...")
 print(len(run.frames), "frames at t =", np.round(run.times, 3))
-last_with_skein = next(i for i in reversed(range(len(run.frames))) if "skein-head" in run.frames[i].keys())
+last_with_skein = next(i for i in reversed(range(len(run.frames))) if run.frames[i]["spheres"].n_points)
 print("blocks:", run.frames[last_with_skein].keys())
 
 # %% [markdown]

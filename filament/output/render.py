@@ -44,7 +44,10 @@ def add_arguments(p) -> None:
                    help="thread: a colour per thread with a legend of the names (the default for "
                         "several threads); or a point array of the threads, with a colour bar: "
                         "tension (the default for one thread), curvature, arclength, "
-                        "material_age, velocity, drag (vectors by their magnitude)")
+                        "material_age, velocity, drag (vectors by their magnitude); or a number "
+                        "of each thread's frame: L (its length), head_R, ...")
+    p.add_argument("--log", action="store_true",
+                   help="a logarithmic colour scale (a field above 0, e.g. --color L)")
     p.add_argument("--color-range", "--tension-range", dest="color_range", default="run",
                    metavar="run|frame|LO,HI",
                    help="colour scale of the --color field: the whole run's range (default; one "
@@ -94,7 +97,7 @@ def _nice_length(x: float) -> float:
 # tension is ~1e-18 N where the thread carries ~1e-6 N), not compression.
 ROUND_OFF_TENSION = 1e-6
 #: the unit of each point array of a thread, for the colour bar's title
-UNITS = {"tension": "N", "curvature": "1/m", "arclength": "m", "material_age": "s",
+UNITS = {"L": "m", "tension": "N", "curvature": "1/m", "arclength": "m", "material_age": "s",
          "velocity": "m/s", "drag": "N/m"}
 _TAB10 = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
           "#7f7f7f", "#bcbd22", "#17becf"]
@@ -140,11 +143,16 @@ def _read(pv, files):
 
 
 def _values(mesh, field: str) -> np.ndarray | None:
-    """A point array of ``mesh`` as one value per point (vectors by their magnitude)."""
-    if field not in mesh.point_data or not mesh.n_points:
+    """A point array of ``mesh`` as one value per point (vectors by their magnitude), or a
+    number of the thread's frame (field data such as ``L``) at each of its points."""
+    if not mesh.n_points:
         return None
-    v = np.asarray(mesh.point_data[field], float)
-    return np.linalg.norm(v, axis=1) if v.ndim == 2 else v
+    if field in mesh.point_data:
+        v = np.asarray(mesh.point_data[field], float)
+        return np.linalg.norm(v, axis=1) if v.ndim == 2 else v
+    if field in mesh.field_data and np.asarray(mesh.field_data[field]).dtype.kind in "fiu":
+        return np.full(mesh.n_points, float(np.asarray(mesh.field_data[field]).ravel()[0]))
+    return None
 
 
 def _field_range(frames, pv, field: str = "tension") -> tuple[float, float]:
@@ -254,8 +262,9 @@ class _Scene:
     LEGEND_ROWS = 26     # names per legend column
 
     def __init__(self, pv, size, clim, zoom, names=None, color="tension", legend=True,
-                 view=None, cells=()):
+                 view=None, cells=(), log=False):
         self.pv = pv
+        self.log = log
         self.clim = clim
         self.names = names
         self.color = color
@@ -352,7 +361,7 @@ class _Scene:
             else:
                 cmap = "coolwarm" if self.color == "tension" else "viridis"
                 pl.add_mesh(tube, scalars="_colour", cmap=cmap, clim=self.clim, show_scalar_bar=False,
-                            smooth_shading=True, name=f"thread{col}", render=False)
+                            log_scale=self.log, smooth_shading=True, name=f"thread{col}", render=False)
             names.add(f"thread{col}")
             if col == 0 and self.legend and not (self._bar or self._legend):
                 self._thread_legend() if self.color == "thread" else self._colour_bar()
@@ -524,7 +533,7 @@ class _Scene:
 
 
 def render_frames(run: Path, frames: list[dict], size=(1280, 640), zoom=True, progress=None,
-                  tension_range="run", color=None, legend=True, view=None, cells=False):
+                  tension_range="run", color=None, legend=True, view=None, cells=False, log=False):
     """Yield an RGB image (H, W, 3) per frame.
 
     ``zoom``: False, True (a run of one thread: its head skein) or a thread's name;
@@ -555,8 +564,10 @@ def render_frames(run: Path, frames: list[dict], size=(1280, 640), zoom=True, pr
         from ..runs import _read_scene
 
         flows = [_read_scene(Path(run)).get("flow", {})]
+    if log and not clim[0] > 0:
+        raise ValueError(f"--log: the colour range of {color} reaches {clim[0]:.3g}, not above 0")
     scene = _Scene(pv, size, clim, zoom, names=names, color=color, legend=legend, view=view,
-                   cells=flows)
+                   cells=flows, log=log)
     try:
         for f in frames:
             own = _field_range([f], pv, color) if tension_range == "frame" and color != "thread" else None
@@ -586,7 +597,8 @@ def _point_arrays(frame: dict) -> set:
     meshes = _read(pv, frame["thread"])
     have = None
     for m in meshes:
-        keys = set(m.point_data.keys())
+        keys = set(m.point_data.keys()) | {k for k in m.field_data.keys()
+                                           if np.asarray(m.field_data[k]).dtype.kind in "fiu"}
         have = keys if have is None else have & keys
     return have or set()
 
@@ -643,8 +655,10 @@ def main(args) -> int:
     if color != "thread":
         have = _point_arrays(frames[0])
         if color not in have:
-            return _refuse(f"--color: {color!r} is not a point array of the threads; use thread or "
-                           f"one of {', '.join(sorted(have))}")
+            return _refuse(f"--color: {color!r} is not a point array or frame value of the threads; "
+                           f"use thread or one of {', '.join(sorted(have))}")
+    if args.log and color == "thread":
+        return _refuse("--log: needs --color FIELD (a colour per thread has no scale)")
     if args.plots and names:
         return _refuse("--plots: a run of several threads has no single L(t); plot "
                        "filament.load_run(RUN).thread_history(name) instead")
@@ -664,7 +678,8 @@ def main(args) -> int:
     images = []
     try:
         for k, img in enumerate(render_frames(run, frames, size, zoom, bar, color_range, color=color,
-                                              legend=not args.no_legend, view=view, cells=args.cells)):
+                                              legend=not args.no_legend, view=view, cells=args.cells,
+                                              log=args.log)):
             if args.format == "png":
                 from PIL import Image
 
@@ -673,6 +688,10 @@ def main(args) -> int:
                 images.append(img)
             else:
                 writer.append_data(_pad16(img))
+    except ValueError as e:      # a colour range that --log cannot show
+        if str(e).startswith("--log:"):
+            return _refuse(str(e))
+        raise
     finally:
         bar.close()
         if writer is not None:

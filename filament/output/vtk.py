@@ -11,7 +11,7 @@ A run directory gets::
 The parts are named in ``frames.pvd`` (``name="thread"``, ``"skeins"``,
 ``"spheres"``), which ParaView shows as the block names; the skein files carry
 a string field ``skein_names`` (``skein_id`` -> end name, e.g. ``["head"]``), from
-which :func:`filament.load_run` names each sphere ``"skein-head"``, ``"skein-tail"``.
+which :func:`filament.load_run` reads with the same blocks (docs/output.md, "Block names").
 With ``output.format = "xdmf"`` the frames are one XDMF + HDF5 time series instead
 (:mod:`filament.output.xdmf`).
 
@@ -339,7 +339,7 @@ class FrameSeries:
         sk_fields = dict(fields)
         for j, s in enumerate(skeins):
             sk_fields[f"{s.get('name', j)}_R"] = radius[j]
-        if m:  # skein_id j -> its end's name, for the "skein-<name>" blocks of load_run
+        if m:  # skein_id j -> the name of its end
             sk_fields["skein_names"] = [str(s.get("name", j)) for j, s in enumerate(skeins)]
         sk = self.frames_dir / f"skeins_{i:06d}.vtp"
         write_vtp(sk, centers, {"radius": radius, "diameter": 2 * radius,
