@@ -122,3 +122,80 @@ def test_peer_figure_labels_do_not_collide(tmp_path):
         for px, py in ax.transData.transform(line.get_xydata()):
             assert not (legend.x0 < px < legend.x1 and legend.y0 < py < legend.y1)
     plt.close(fig)
+
+
+def _legend_boxes(fig):
+    fig.canvas.draw()
+    legends = [lg for lg in fig.legends] + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+    return [lg.get_window_extent() for lg in legends]
+
+
+def test_depletiontime_figure_shows_m0_on_top_and_labels_the_0p4_s_line():
+    """m = 0 has a t50 only at large P, where it lies on the other exponents' curves: it is
+    drawn last and above them; the 0.4 s line has a legend entry; the one legend covers no
+    panel."""
+    from filament.reduced.grid import PAPER_FORCE_RATIOS
+    from filament.studies.figures import depletiontime_figure
+
+    P = np.asarray(PAPER_FORCE_RATIOS)
+    rows = [0.1 + 1.0 / P ** (1 - m) for m in (0.0, 0.25, 1 / 3, 0.5, 0.75, 1.0)]
+    rows[0] = np.where(P > 1.0, rows[1], np.inf)      # m = 0: none below P = 1, then the same
+    fig = depletiontime_figure(np.array([rows] * 4))
+    for ax in fig.axes:
+        lines = [ln for ln in ax.get_lines() if ln.get_label().startswith("m = ")]
+        top = max(lines, key=lambda ln: ln.get_zorder())
+        assert top.get_label().startswith("m = 0") and top.get_zorder() > lines[1].get_zorder()
+    labels = [t.get_text() for lg in fig.legends for t in lg.get_texts()]
+    assert any("0.4 s" in x for x in labels) and any(x.startswith("m = 0") for x in labels)
+    legend, = _legend_boxes(fig)
+    assert not any(_overlap(legend, ax.get_window_extent()) for ax in fig.axes)
+    assert _inside(fig, fig.legends[0])
+    plt.close(fig)
+
+
+@pytest.mark.parametrize("key", list("ABCD"))
+def test_case_figure_legend_covers_no_curve_and_its_t_dep_label_stays_inside(key):
+    from filament.studies.figures import case_figure
+
+    fig = case_figure(key)
+    ax = fig.axes[0]
+    legend, = _legend_boxes(fig)
+    for line in ax.get_lines():
+        xy = line.get_transform().transform(np.column_stack(line.get_data()))
+        # the points along each segment too (a horizontal line has only its two ends)
+        f = np.linspace(0.0, 1.0, 50)[:, None, None]
+        xy = (xy[:-1] + f * (xy[1:] - xy[:-1])).reshape(-1, 2)
+        inside = ((xy[:, 0] > legend.x0) & (xy[:, 0] < legend.x1) & (xy[:, 1] > legend.y0) & (xy[:, 1] < legend.y1))
+        assert not inside.any(), line.get_label()
+    for text in ax.texts:
+        box = text.get_window_extent()
+        axes = ax.get_window_extent()
+        assert axes.x0 <= box.x0 and box.x1 <= axes.x1, text.get_text()
+    plt.close(fig)
+
+
+def test_suction_figure_legend_is_outside_the_axes_and_names_every_line():
+    from filament.studies.figures import suction_figure
+
+    fig = suction_figure()
+    ax = fig.axes[0]
+    legend, = _legend_boxes(fig)
+    assert not _overlap(legend, ax.get_window_extent()) and _inside(fig, ax.get_legend())
+    assert all(not ln.get_label().startswith("_") for ln in ax.get_lines())
+    plt.close(fig)
+
+
+def test_run_plots_write_micrometres(synthetic_run, tmp_path, monkeypatch):
+    from filament.output import plots
+
+    seen = []
+    real = plots._figure
+
+    def spy():
+        plt_, fig, ax = real()
+        seen.append(ax)
+        return plt_, fig, ax
+
+    monkeypatch.setattr(plots, "_figure", spy)
+    plots.plot_radii(synthetic_run, tmp_path / "r.png")
+    assert seen[0].get_ylabel() == "skein radius R (\u00b5m)"

@@ -73,7 +73,7 @@ def plot_radii(run: Path, path: Path) -> Path:
     for k, name in enumerate(skeins):
         ax.plot(h["t"], 1e6 * h[name], color=f"C{k}", label=name[:-2] or name)
     ax.set_xlabel("t (s)")
-    ax.set_ylabel("skein radius R (um)")
+    ax.set_ylabel("skein radius R (\u00b5m)")
     ax.set_title("R(t) per skein")
     ax.grid(alpha=0.3)
     if ax.lines:

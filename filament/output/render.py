@@ -367,11 +367,12 @@ class _Scene:
                 self._thread_legend() if self.color == "thread" else self._colour_bar()
         several = self.names is not None
         spheres, dots = [], []
-        for sk in skeins:
-            for j in self._live(sk):
-                c, r = np.asarray(sk.points[j]), float(sk.point_data["radius"][j])
-                spheres.append(pv.Sphere(radius=r, center=c, theta_resolution=32, phi_resolution=32))
-                dots.append(c)
+        live = [(sk, j) for sk in skeins for j in self._live(sk)]
+        res = 48 if len(live) <= 10 else 20     # smooth when a skein can fill the view
+        for sk, j in live:
+            c, r = np.asarray(sk.points[j]), float(sk.point_data["radius"][j])
+            spheres.append(pv.Sphere(radius=r, center=c, theta_resolution=res, phi_resolution=res))
+            dots.append(c)
         skein_rgb = (0.35, 0.35, 0.35) if self.color == "thread" else (0.2, 0.6, 0.3)
         if spheres:
             pl.add_mesh(spheres[0].merge(spheres[1:]) if len(spheres) > 1 else spheres[0],

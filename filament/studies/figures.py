@@ -135,6 +135,17 @@ def _curve(case, t_end):
 
 
 def plot_case(key: str, out: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig = case_figure(key)
+    path = out / f"paper_{_scene_case(CASE_FILES[key])[1].name}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def case_figure(key: str):
+    """The figure of :func:`plot_case`: L(t) of case ``key`` with its bound and Lmax."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -156,29 +167,38 @@ def plot_case(key: str, out: Path) -> Path:
                label="$L_{1,max}$" if key == "D" else "$L_{max}$")
     if times.t_dep:
         ax.axvline(times.t_dep, color="tab:red", lw=0.8, ls=":")
-        ax.text(times.t_dep, 0.05 * 100 * case.max_length, f" $t_{{dep}}$ = {times.t_dep:.4g} s",
-                color="tab:red", fontsize=9)
-    ax.set_ylim(0, 1.15 * 100 * case.max_length)
+        # left of the line: the line is near the right edge, and text past it would leave the axes
+        ax.text(times.t_dep, 0.05 * 100 * case.max_length, f"$t_{{dep}}$ = {times.t_dep:.4g} s ",
+                color="tab:red", fontsize=9, ha="right")
+    ax.set_ylim(0, 1.45 * 100 * case.max_length)    # room above the Lmax line for the legend
     ax.set_xlim(0, t_end)
     ax.set_xlabel("t (s)")
     ax.set_ylabel(f"${var}$ (cm)")
     ax.set_title(f"Case {key}: {case.title}, P = {case.force_ratio:.3g}, m = {case.m:g}")
-    ax.legend(loc="center right", fontsize=9)
+    ax.legend(loc="upper left", fontsize=9)   # the curves all start low on the left
     fig.tight_layout()
-    path = out / f"paper_{case.name}.png"
+    return fig
+
+
+def plot_suction(out: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig = suction_figure()
+    path = out / "paper_suction.png"
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
 
 
-def plot_suction(out: Path) -> Path:
+def suction_figure():
+    """The figure of :func:`plot_suction`."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from ..reduced.times import unravel_times
 
-    fig, ax = plt.subplots(figsize=(6.5, 4))
+    fig, ax = plt.subplots(figsize=(6.5, 5))
     colours = {"0.3": "gold", "0.6": "darkorange", "0.9": "green"}
     t_max = 0.0
     for x, col in colours.items():
@@ -193,22 +213,31 @@ def plot_suction(out: Path) -> Path:
     ax.plot(t, 100 * L, "k-", lw=1.5, label=f"uniform 1 m/s (case B): $t_{{dep}}$ = {td:.3g} s")
     tb = np.geomspace(1e-3, t_max, 400)
     ax.plot(tb, 100 * caseB.bound(tb), "k:", lw=1, label="$L_0 + U t$")
-    ax.axhline(100 * caseB.max_length, color="gray", ls="--", lw=1)
+    ax.axhline(100 * caseB.max_length, color="gray", ls="--", lw=1, label="$L_{max}$")
     ax.set_xscale("log")
     ax.set_xlim(1e-2, 1.1 * t_max)
     ax.set_ylim(0, 1.15 * 100 * caseB.max_length)
     ax.set_xlabel("t (s)")
     ax.set_ylabel("L (cm)")
     ax.set_title("Pinned skein in suction flow (gape 10 cm), P = 1/2, m = 1/2")
-    ax.legend(fontsize=8, loc="upper left")
+    # below the axes: inside, it would cover the curves (every corner holds one)
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
     fig.tight_layout()
-    path = out / "paper_suction.png"
+    return fig
+
+
+def plot_depletiontime_all(grid: np.ndarray, out: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig = depletiontime_figure(grid)
+    path = out / "paper_depletiontime_all.png"
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
 
 
-def plot_depletiontime_all(grid: np.ndarray, out: Path) -> Path:
+def depletiontime_figure(grid: np.ndarray):
+    """The figure of :func:`plot_depletiontime_all` (grid: t50, shape (4, 6, 40))."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -220,20 +249,27 @@ def plot_depletiontime_all(grid: np.ndarray, out: Path) -> Path:
     fig, axes = plt.subplots(2, 2, figsize=(10, 8), sharex=True)
     for ax, case, G in zip(axes.ravel(), paper_cases(), grid):
         for j, m in enumerate(PAPER_EXPONENTS):
-            ax.loglog(P, np.where(np.isfinite(G[j]), G[j], np.nan), "o-", ms=3, lw=1.2,
-                      label=f"m = {names[j]}")
-        ax.axhline(T_PHYSIOLOGICAL, color="k", ls=":", lw=1)
+            t50 = np.where(np.isfinite(G[j]), G[j], np.nan)
+            if m == 0:
+                # drawn last, in black, with open squares: where it exists (large P) it lies on
+                # the other exponents' lines, which would hide it
+                ax.loglog(P, t50, "s-", ms=5, lw=1.6, color="k", mfc="none", zorder=5,
+                          label="m = 0 (no $t_{50}$ at small P)")
+            else:
+                ax.loglog(P, t50, "o-", ms=3, lw=1.2, color=f"C{j}", label=f"m = {names[j]}")
+        ax.axhline(T_PHYSIOLOGICAL, color="0.35", ls=":", lw=1.2,
+                   label=f"$t_{{50}}$ = {T_PHYSIOLOGICAL:g} s")
         ax.set_title(f"({case.key}) {case.title}")
         ax.set_ylabel("$t_{50}$ (s)")
         ax.grid(True, which="both", alpha=0.2)
     for ax in axes[1]:
         ax.set_xlabel("force ratio P")
-    axes[0, 0].legend(fontsize=8)
-    fig.tight_layout()
-    path = out / "paper_depletiontime_all.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    # one legend for the four panels, in one row under them: inside, it covers the curves of case A
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=9, frameon=False,
+               handlelength=2.5, columnspacing=1.2)
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
+    return fig
 
 
 def _replace_block(doc: Path, table: str) -> bool:
