@@ -305,7 +305,8 @@ def test_bundled_example_runs_and_renders_every_thread(tmp_path):
     assert main(["render", str(out), "--every", "10", "--quiet", "--no-zoom"]) == 0
     img = np.asarray(Image.open(out / "render" / "frame_0001.png").convert("RGB"), float)
     coloured = (img.max(axis=2) - img.min(axis=2)) > 60      # the tubes, not grey text
-    rows = coloured[:int(0.9 * img.shape[0])].any(axis=1)    # above the colour bar
+    # above the scale bar, left of the legend of the names
+    rows = coloured[:int(0.9 * img.shape[0]), :int(0.85 * img.shape[1])].any(axis=1)
     bands = int(np.count_nonzero(rows[1:] & ~rows[:-1]) + rows[0])
     assert bands == 5
 

@@ -5,16 +5,19 @@ through EGL/OSMesa, so ``pyvista.start_xvfb()`` is not needed (on this project's
 machines VTK 9.7 picks ``vtkEGLRenderWindow``; we ask for it directly when there
 is no ``DISPLAY`` so VTK does not first try X and print a warning).
 
-Each image: left, the whole thread as a tube coloured by tension (one colour range
-for the run) with the skeins as translucent spheres of their true radius and a
-fixed-size dot each (a skein is up to ~1000 times smaller than the thread) and a
-scale bar; right, a zoom on the head skein where the thread leaves it (12 radii
-across, but at least twice as magnified as the overview; the frame's own radius,
-no sphere once the skein is depleted).  The tube
-radius is a fraction of the view, not the real 1 um: the picture is to scale along
-the thread, not across it.  ``--plots`` writes L(t), R(t) and tension(s) PNGs
-(:mod:`filament.output.plots`).  GIF is written with Pillow (a pyvista
-dependency); MP4 needs the ``movie`` extra (imageio + imageio-ffmpeg).
+Each image: left, every thread as a tube, coloured by one thread's colour each with a
+legend of the names (the default for a run of several threads) or by a field with one
+colour range for the run (``tension`` by default for one thread; ``--color``), the skeins
+as translucent spheres of their true radius and a fixed-size dot each (a skein is up to
+~1000 times smaller than the thread), a scale bar, and the view fitted to the threads
+(:func:`fit_view`, :func:`in_view`); right, a zoom on a head skein where the thread
+leaves it (one thread: its own; several: the one named by ``--zoom``; 12 radii across,
+but at least twice as magnified as the overview; the frame's own radius, no sphere once
+the skein is depleted).  The tube radius is a fraction of the view, not the real 1 µm:
+the picture is to scale along the thread, not across it.  ``--plots`` writes L(t), R(t)
+and tension(s) PNGs (:mod:`filament.output.plots`).  GIF is written with Pillow (a
+pyvista dependency); MP4 needs the ``movie`` extra (imageio + imageio-ffmpeg).
+viz/paraview_render.py draws the same picture in ParaView.
 """
 from __future__ import annotations
 
