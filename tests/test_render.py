@@ -305,3 +305,17 @@ def test_render_times_and_a_fixed_view(threads_run, tmp_path):
     assert cli(["render", str(threads_run), "--out", str(out), "--times", "0.3,1", "--size", "480x240",
                 "--view=-0.1,0.1,-0.05,0.1", "--quiet"]) == 0
     assert sorted(p.name for p in out.glob("frame_*.png")) == ["frame_0000.png", "frame_0001.png"]
+
+
+def test_a_frame_with_nothing_to_draw_fails_in_one_line(tmp_path, capsys):
+    """A frame whose thread has no points gives exit status 1 and one line, not a blank
+    picture."""
+    from filament.output.vtk import FrameSeries
+
+    series = FrameSeries(tmp_path / "run", fsync=False)
+    series.write(0.0, np.zeros((0, 3)), {}, skeins=[])
+    series.close()
+    assert cli(["render", str(tmp_path / "run"), "--out", str(tmp_path / "png"), "--quiet"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "nothing to draw" in err[0]
+    assert not list((tmp_path / "png").glob("*.png"))

@@ -248,6 +248,10 @@ def in_view(boxes, spread: float = 1.0) -> list[bool]:
             for b in boxes]
 
 
+class NothingToDraw(ValueError):
+    """A frame in which no thread has a point: its picture would be blank."""
+
+
 class _Scene:
     """A pyvista plotter drawing one frame at a time (overview + optional zoom panel).
 
@@ -498,6 +502,8 @@ class _Scene:
         pv, pl = self.pv, self.pl
         several = isinstance(thread_file, (list, tuple))
         threads = _read(pv, thread_file)
+        if not any(th.n_points for th in threads):
+            raise NothingToDraw(f"error: frame at t = {t:.6g} s has no thread points: nothing to draw")
         if clim is not None and tuple(clim) != tuple(self.clim):
             self.clim = clim
             if self._bar:   # the bar follows the mapper it was made with: make it anew
@@ -657,8 +663,11 @@ def main(args) -> int:
             return _refuse(f"--zoom: no thread {args.zoom!r} in the run; threads: {', '.join(names)}")
     color = args.color or ("thread" if names else "tension")
     if color != "thread":
+        import pyvista as pv
+
         have = _point_arrays(frames[0])
-        if color not in have:
+        empty = not any(m.n_points for m in _read(pv, frames[0]["thread"]))
+        if color not in have and not empty:     # (an empty frame fails below: nothing to draw)
             return _refuse(f"--color: {color!r} is not a point array or frame value of the threads; "
                            f"use thread or one of {', '.join(sorted(have))}")
     if args.log and color == "thread":
@@ -692,6 +701,9 @@ def main(args) -> int:
                 images.append(img)
             else:
                 writer.append_data(_pad16(img))
+    except NothingToDraw as e:
+        print(e, file=sys.stderr)
+        return 1
     except ValueError as e:      # a colour range that --log cannot show
         if str(e).startswith("--log:"):
             return _refuse(str(e))
