@@ -152,18 +152,27 @@ ROWS_INLINE void constraint_row(double *blk, double *rhs, long i, const long d,
 }
 
 /* The motion rows (rows 0 .. d-1 of its five blocks) of interior node i. */
-ROWS_INLINE void motion_row(double *blk, double *rhs, long i, long n, const long d,
-                            const struct step_rows *g)
+ROWS_INLINE void motion_row(double *restrict blk, double *restrict rhs, long i, long n,
+                            const long d, const struct step_rows *restrict g)
 {
     const long b = d + 1;
+    double *restrict B = blk + (size_t)i * 5 * b * b;
+    double *restrict R = rhs + (size_t)i * b * NC;
+    /* every input in locals first: the stores into B and R then force no reloads */
+    double s[3], ep[3], em[3], hi[3], u[3];
+    for (long a = 0; a < d; a++) {
+        s[a] = g->tang[(size_t)i * d + a];
+        ep[a] = g->seg[(size_t)i * d + a];
+        em[a] = g->seg[(size_t)(i - 1) * d + a];
+        hi[a] = g->hist[(size_t)i * d + a];
+        u[a] = g->u3[(size_t)i * 3 + a];
+    }
     double c4[5] = {1.0, -4.0, 6.0, -4.0, 1.0};
     if (i < 2 || i > n - 3)   /* the stencil reaches a ghost node */
         bending_stencil(i, n, c4);
     const double ih = 1.0 / g->h, ih2 = ih * ih, i2h = 0.5 * ih;
     const double q = g->q, iso = g->iso, anis = g->anis;
-    const double *s = g->tang + (size_t)i * d;
-    const double *ep = g->seg + (size_t)i * d, *em = g->seg + (size_t)(i - 1) * d;
-    const double km = g->stiff[i - 1], kp = g->stiff[i], w = g->wstar[i];
+    const double km = g->stiff[i - 1], kp = g->stiff[i], w = g->wstar[i], sg = g->sigma[i];
     const double cmm = -km * ih2 + w * i2h;
     const double cm0 = g->c0 + (km + kp) * ih2;
     const double cmp = -kp * ih2 - w * i2h;
@@ -177,7 +186,6 @@ ROWS_INLINE void motion_row(double *blk, double *rhs, long i, long n, const long
      * (faded out where bending is stiffer at the grid scale, as at a free end) */
     const double fh = (kp * sdp - km * sdm) / iso;
     const double fr = fh != 0.0 ? anis * fh * ih * i2h * fabs(fh) / (fabs(fh) + q / ih2) : 0.0;
-    double *B = blk + (size_t)i * 5 * b * b;
     for (long t = 0; t < 5; t++) {
         const double cm = t == 1 ? cmm : (t == 2 ? cm0 : (t == 3 ? cmp : 0.0));
         const double cb = q * c4[t];
@@ -187,15 +195,15 @@ ROWS_INLINE void motion_row(double *blk, double *rhs, long i, long n, const long
         double *T = B + t * b * b;
         for (long a = 0; a < d; a++) {
             const double ta = ca * s[a];
-            for (long c = 0; c < d; c++)
-                T[a * b + c] = (ta - cr * s[a]) * s[c];
-            T[a * b + a] += cd + cr;
+            for (long c = 0; c < d; c++) {
+                double v = (ta - cr * s[a]) * s[c];
+                if (c == a)
+                    v += cd + cr;
+                T[a * b + c] = v;
+            }
             T[a * b + d] = 0.0;
         }
     }
-    double *R = rhs + (size_t)i * b * NC;
-    const double sg = g->sigma[i];
-    const double *hist = g->hist + (size_t)i * d, *u = g->u3 + (size_t)i * 3;
     const long tail = g->swap ? 2 : 1, head = g->swap ? 1 : 2;
     for (long a = 0; a < d; a++) {
         const double ta = s[a];
@@ -203,7 +211,7 @@ ROWS_INLINE void motion_row(double *blk, double *rhs, long i, long n, const long
         const double mem = iso * em[a] + anis * sdm * ta;
         B[(3 * b + a) * b + d] = -mep * ih;   /* tau_i lives in block i + 1 */
         B[(2 * b + a) * b + d] = mem * ih;    /* tau_(i-1) in block i */
-        R[a * NC] = hist[a] + u[a] - (kp * ep[a] - km * em[a]) * ih - w * ta;
+        R[a * NC] = hi[a] + u[a] - (kp * ep[a] - km * em[a]) * ih - w * ta;
         R[a * NC + tail] = -(1.0 - sg) * ta;
         R[a * NC + head] = sg * ta;
     }
