@@ -313,6 +313,9 @@ def run_folder_cases() -> list[tuple[str, str]]:
             os.chdir(tmp)
             Path("held").mkdir()
             Path("held/summary.json").write_text("{}")
+            Path("held/.filament-run").write_text("filament run\n")
+            Path("mine/frames").mkdir(parents=True)
+            Path("mine/frames/wedding.mp4").write_bytes(b"x")
             full = resolved_toml(load_scene(scene, ["model=filament"]))
             for name in ("other", "ruined"):
                 Path(name, "checkpoints").mkdir(parents=True)
@@ -322,6 +325,7 @@ def run_folder_cases() -> list[tuple[str, str]]:
             Path("notes/thesis.tex").write_text("x")
             cases = [
                 ("a folder that holds a run, without `--resume` or `--force`", ["run", scene, "--out", "held"]),
+                ("`--force` on a folder no run wrote", ["run", scene, "--out", "mine", "--force"]),
                 ("`--resume` where there is no checkpoint", ["run", scene, "--out", "empty", "--resume"]),
                 ("`--resume` with another model than the run's", ["run", scene, "--out", "other", "--resume"]),
                 ("`--resume` with a changed value",

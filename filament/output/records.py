@@ -6,6 +6,10 @@ then ``os.replace``), so a run killed at any moment never leaves a half-written
 file that looks like a result.  ``summary.json`` is written last, only when a run
 ends; its absence marks an unfinished run.
 
+A run marks its folder with :data:`RUN_MARKER` before it writes anything else there;
+``--force`` replaces only a folder so marked, and then removes only the files a run
+writes (its frames, checkpoints, history, ...), never files a user put beside them.
+
 A run holds ``run.lock`` (an ``flock``) while it writes into its folder: a second run
 into the same folder is refused naming the holder (pid, host); the kernel drops the
 lock of a killed run, so a stale file never blocks ``--resume``.  A failed write
@@ -21,6 +25,7 @@ import io
 import json
 import math
 import os
+import re
 import shutil
 import socket
 from pathlib import Path
@@ -30,7 +35,7 @@ from ..scene import SceneError
 
 __all__ = ["RunDirectory", "HistoryWriter", "write_json_atomic", "write_text_atomic",
            "SUMMARY_KEYS", "RunLock", "RunIOError", "EXIT_IO_ERROR", "named_io",
-           "prepare_result_folder", "MARKER"]
+           "prepare_result_folder", "MARKER", "RUN_MARKER", "is_run_folder"]
 
 #: exit status of a run stopped by a failed write (disk full, permissions, ...)
 EXIT_IO_ERROR = 5
@@ -39,8 +44,19 @@ EXIT_IO_ERROR = 5
 SUMMARY_KEYS = ("t_dep", "t50", "L_final", "Lmax", "depleted", "steps", "wall_time_s",
                 "max_length_error", "effects", "model")
 
+#: the names whose presence in a folder means it holds a run's output
 _RUN_FILES = ("summary.json", "history.csv", "frames.pvd", "frames", "frames.xdmf", "frames.h5", "checkpoints",
-              "scene.toml", "scene.json", "flow.vti", "run.log")
+              "scene.toml", "scene.json", "flow.vti")
+#: the files a run writes at the top of its folder (``frames/`` and ``checkpoints/`` aside)
+_RUN_TOP_FILES = ("summary.json", "history.csv", "frames.pvd", "frames.xdmf", "frames.h5",
+                  "scene.toml", "scene.json", "flow.vti")
+#: the file that marks a folder as a run folder: written first, when a run creates or enters it
+RUN_MARKER = ".filament-run"
+#: the files a run writes in frames/ (or a thread's folder in it) and in checkpoints/
+_FRAME_FILE = re.compile(r"^((thread|skeins|spheres)_\d{6,}\.vtp|frame_\d{6,}\.vtm)$")
+_CHECKPOINT_FILE = re.compile(r"^checkpoint_\d+\.npz$")
+#: a temporary file of write-then-rename: ``.NAME.tmpPID``
+_TMP_FILE = re.compile(r"^\.(.+)\.tmp\d+$")
 
 
 class RunIOError(Exception):
@@ -160,19 +176,67 @@ class RunLock:
         self._fd = None
 
 
+def is_run_folder(path: str | Path) -> bool:
+    """Whether ``path`` is a folder a filament run wrote: it holds :data:`RUN_MARKER`, or
+    the ``summary.json`` of a finished run (with its provenance), as runs of versions
+    before the marker left them."""
+    path = Path(path)
+    if (path / RUN_MARKER).is_file():
+        return True
+    try:
+        summary = json.loads((path / "summary.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(summary, dict) and "filament_version" in summary and "scene_hash" in summary
+
+
+def _remove_if(folder: Path, ours, rmdir: bool = True) -> None:
+    """Remove the files of ``folder`` whose names ``ours`` accepts (their temporary
+    files too), then, with ``rmdir``, the folder itself if that left it empty."""
+    if not folder.is_dir() or folder.is_symlink():
+        return
+    for p in folder.iterdir():
+        if p.is_dir() and not p.is_symlink():
+            continue
+        m = _TMP_FILE.match(p.name)
+        if ours(p.name) or (m and ours(m.group(1))):
+            p.unlink(missing_ok=True)
+    if rmdir:
+        with contextlib.suppress(OSError):
+            folder.rmdir()  # only if empty
+
+
+def _remove_run_output(path: Path) -> None:
+    """Remove what a run wrote in its folder ``path`` and nothing else: the top-level
+    files, the frame files in ``frames/`` and in each thread's folder there, the
+    checkpoints, and their temporary files; a folder left empty goes too."""
+    _remove_if(path, lambda n: n in _RUN_TOP_FILES, rmdir=False)
+    frames = path / "frames"
+    if frames.is_dir() and not frames.is_symlink():
+        for sub in frames.iterdir():  # a thread's folder in a run of several threads
+            if sub.is_dir() and not sub.is_symlink():
+                _remove_if(sub, _FRAME_FILE.match)
+    _remove_if(frames, _FRAME_FILE.match)
+    _remove_if(path / "checkpoints", _CHECKPOINT_FILE.match)
+
+
 class RunDirectory:
     """The output folder of one run.
 
     A folder that already holds a run is refused unless ``resume`` (continue it)
-    or ``force`` (delete the old run's files first) is given; a folder another live
-    run holds (``run.lock``) is refused either way.  Call :meth:`close` at the end
-    (it releases the lock).
+    or ``force`` (delete the old run's files first) is given; a folder that holds
+    files of a run's names but is not a run folder (:func:`is_run_folder`) is refused
+    either way, and ``force`` deletes only the files a run writes.  A folder another
+    live run holds (``run.lock``) is refused in every case.  Call :meth:`close` at the
+    end (it releases the lock).
     """
 
     def __init__(self, path: str | Path, *, resume: bool = False, force: bool = False):
         self.path = Path(path)
         self.resume = resume
         self.force = force
+        if self.path.exists() and not self.path.is_dir():
+            raise SceneError("--out", f"must be a folder, got the file {str(self.path)!r}")
         self.lock = RunLock(self.path)
         if self.path.is_dir():
             self.lock.acquire()  # a live run in this folder is named before anything else
@@ -181,6 +245,10 @@ class RunDirectory:
             if resume:
                 if not (self.path / "checkpoints").is_dir():
                     raise SceneError("--resume", f"found no checkpoint in {str(self.path)!r} to resume from")
+            elif self._existing and not is_run_folder(self.path):
+                raise SceneError("--out", f"{str(self.path)!r} holds {self._existing[0]} but is not a "
+                                          f"filament run folder (no {RUN_MARKER}); --force replaces "
+                                          "only a run filament wrote, so choose another folder")
             elif self._existing and not force:
                 raise SceneError("--out", f"{str(self.path)!r} already holds a run ({self._existing[0]}); "
                                  "use --resume to continue it or --force to replace it")
@@ -189,16 +257,16 @@ class RunDirectory:
             raise
 
     def create(self) -> "RunDirectory":
-        """Make the folder, take its lock, and with ``force`` delete the old run's files."""
+        """Make the folder, take its lock, with ``force`` delete the old run's files, and
+        mark the folder as a run folder (:data:`RUN_MARKER`)."""
         self.path.mkdir(parents=True, exist_ok=True)
         self.lock.acquire()
         if self.force and not self.resume:
-            for n in _RUN_FILES:
-                p = self.path / n
-                if p.is_dir():
-                    shutil.rmtree(p)
-                elif p.exists():
-                    p.unlink()
+            _remove_run_output(self.path)
+        marker = self.path / RUN_MARKER
+        if not marker.is_file():
+            stamp = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+            write_text_atomic(marker, f"filament run\n{stamp}\n")
         return self
 
     def close(self) -> None:
@@ -317,14 +385,18 @@ def prepare_result_folder(path: str | Path, *, force: bool, command: str,
     """Make the result folder of a study (``sweep``, ``compare``, ``research``, ``ensemble``).
 
     An existing non-empty folder is refused (SceneError on ``--out``, exit 2) unless
-    ``force``; ``force`` then clears it first, but only a folder a study wrote (it holds
-    :data:`MARKER`, or nothing but names in ``known``), so ``--force`` never empties an
-    unrelated folder.
+    ``force``; ``force`` then removes the study's own files (the names in ``known``, and
+    :data:`MARKER`) from a folder a study wrote (it holds :data:`MARKER`, or nothing but
+    names in ``known``), and leaves whatever else is there: ``--force`` never empties an
+    unrelated folder, nor deletes files a user added to a result folder.  The lock file
+    of the study that holds the folder (:class:`RunLock`) does not count as a result.
     """
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise SceneError("--out", f"must be a folder, got the file {str(path)!r}")
-    entries = sorted(p.name for p in path.iterdir()) if path.is_dir() else []
+    # hidden names (the markers) last: a message names a file the user can see
+    entries = sorted((p.name for p in path.iterdir() if p.name != RunLock.NAME),
+                     key=lambda n: (n.startswith("."), n)) if path.is_dir() else []
     if entries:
         if not force:
             raise SceneError("--out", f"{str(path)!r} already holds results ({entries[0]}); "
@@ -334,7 +406,11 @@ def prepare_result_folder(path: str | Path, *, force: bool, command: str,
             raise SceneError("--out", f"{str(path)!r} holds files no filament study wrote "
                                       f"({entries[0]}); --force clears only result folders, "
                                       "so choose another folder")
+        mine = set(known) | {MARKER}
         for n in entries:
+            m = _TMP_FILE.match(n)
+            if n not in mine and not (m and m.group(1) in mine):
+                continue  # a file the user added
             p = path / n
             if p.is_dir() and not p.is_symlink():
                 shutil.rmtree(p)

@@ -1,0 +1,110 @@
+"""Nothing a user or an earlier run wrote is lost, and nothing is mixed: one section
+per promise of docs/output.md about run and result folders and ``--resume``.
+
+Runs go through the CLI in-process (``filament.cli.main``) on small scenes: the reduced
+model, or the full model at 16 nodes (under a second a run once the kernels are compiled).
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from filament.cli import main
+
+REPO = Path(__file__).resolve().parents[1]
+PINNED = REPO / "scenarios" / "paper" / "pinned_skein.toml"
+TWO_SKEINS = REPO / "scenarios" / "paper" / "two_skeins.toml"
+COMB = REPO / "scenarios" / "multi" / "skein_comb.toml"
+ENSEMBLE = REPO / "scenarios" / "ensemble" / "free_skein_force_ratio.toml"
+SMALL = ["--model", "filament", "--set", "numerics.nodes=16", "--set", "numerics.dt=5e-4",
+         "--set", "output.every=5e-3", "--set", "numerics.checkpoint_every=0.02", "--quiet"]
+
+
+def run(capsys, *argv):
+    code = main([*map(str, argv)])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def one_line(err: str) -> bool:
+    return err.count("\n") == 1 and "Traceback" not in err
+
+
+def snapshot(d: Path) -> dict[str, bytes]:
+    """Every file under ``d`` (relative name -> bytes), the run lock left out."""
+    return {str(p.relative_to(d)): p.read_bytes() for p in sorted(d.rglob("*"))
+            if p.is_file() and p.name != "run.lock"}
+
+
+def summary(d: Path) -> dict:
+    return json.loads((d / "summary.json").read_text())
+
+
+def _pvd(d: Path) -> list[dict]:
+    from filament.output.vtk import read_pvd
+
+    return read_pvd(d / "frames.pvd")
+
+
+# ---- filament run --force -------------------------------------------------------------
+def _foreign_folder(d: Path) -> dict[str, bytes]:
+    """A folder no filament run wrote, holding names a run also uses."""
+    (d / "frames").mkdir(parents=True)
+    (d / "checkpoints").mkdir()
+    (d / "frames" / "wedding.mp4").write_bytes(b"\x00\x00\x00\x18ftypmp42 not a frame")
+    (d / "checkpoints" / "model.pt").write_bytes(b"weights")
+    (d / "run.log").write_text("my own log\n")
+    (d / "scene.toml").write_text("# my scene, with my comments\n" + PINNED.read_text())
+    return snapshot(d)
+
+
+@pytest.mark.parametrize("extra", [[], ["--force"]], ids=["plain", "force"])
+def test_run_refuses_a_folder_no_run_wrote(tmp_path, capsys, extra):
+    d = tmp_path / "mine"
+    before = _foreign_folder(d)
+    code, out, err = run(capsys, "run", PINNED, "--out", d, "--quiet", *extra)
+    assert code == 2 and out == "" and one_line(err), err
+    assert "--out" in err and "run folder" in err, err
+    assert snapshot(d) == before  # nothing deleted, nothing replaced, nothing added
+    assert not (d / "summary.json").exists()
+
+
+def test_run_force_removes_only_what_the_run_wrote(tmp_path, capsys):
+    d = tmp_path / "run"
+    code, _, err = run(capsys, "run", PINNED, "--out", d, *SMALL)
+    assert code == 0, err
+    # the user adds files beside the run's, and a stale frame of a longer run is there
+    (d / "notes.txt").write_text("keep me")
+    (d / "frames" / "wedding.mp4").write_bytes(b"keep me too")
+    (d / "checkpoints" / "model.pt").write_bytes(b"and me")
+    (d / "frames" / "thread_009999.vtp").write_bytes(b"a frame no run of this scene writes")
+    mine = {k: v for k, v in snapshot(d).items()
+            if k in ("notes.txt", "frames/wedding.mp4", "checkpoints/model.pt")}
+    code, _, err = run(capsys, "run", PINNED, "--out", d, "--force", *SMALL,
+                       "--set", "thread.length=1.1e-4")
+    assert code == 0, err
+    after = snapshot(d)
+    assert {k: after.get(k) for k in mine} == mine
+    assert not (d / "frames" / "thread_009999.vtp").exists()
+    listed = [Path(e["file"]).name for e in _pvd(d)]
+    assert listed and sorted(p.name for p in (d / "frames").iterdir()) == sorted(listed + ["wedding.mp4"])
+    assert tomllib.loads((d / "scene.toml").read_text())["thread"]["length"] == 1.1e-4  # the new run's
+
+
+def test_study_force_keeps_files_the_user_added(tmp_path, capsys):
+    out = tmp_path / "ens"
+    argv = ["ensemble", ENSEMBLE, "--out", out, "--members", "2", "--quiet"]
+    code, _, err = run(capsys, *argv)
+    assert code == 0, err
+    (out / "notes.txt").write_text("keep me")
+    (out / "mine").mkdir()
+    (out / "mine" / "plot.png").write_bytes(b"keep me too")
+    code, _, err = run(capsys, *argv, "--force", "--seed", "3")
+    assert code == 0, err
+    assert (out / "notes.txt").read_text() == "keep me"
+    assert (out / "mine" / "plot.png").read_bytes() == b"keep me too"
+    assert json.loads((out / "ensemble.json").read_text())["seed"] == 3
