@@ -108,3 +108,67 @@ def test_study_force_keeps_files_the_user_added(tmp_path, capsys):
     assert (out / "notes.txt").read_text() == "keep me"
     assert (out / "mine" / "plot.png").read_bytes() == b"keep me too"
     assert json.loads((out / "ensemble.json").read_text())["seed"] == 3
+
+
+# ---- ensemble folders: the lock and the advice ------------------------------------------
+def test_ensemble_folder_is_locked_while_an_ensemble_writes(tmp_path, capsys, monkeypatch):
+    """While an ensemble runs, another ensemble into its folder (--force, another seed,
+    --resume) is refused with exit 2 and one line naming the holder, and the running
+    one's results are those of its own seed alone."""
+    import os
+    import socket
+
+    import filament.studies.ensemble as ens
+
+    out = tmp_path / "ens"
+    argv = ["ensemble", str(ENSEMBLE), "--out", str(out), "--members", "4", "--batch", "1",
+            "--quiet"]
+    inner: list[tuple[list[str], int, str]] = []
+    real_batch = ens.run_batch
+    intruded = []
+
+    def batch_then_intrude(*a, **kw):
+        rows = real_batch(*a, **kw)
+        if not intruded:  # once, while the first ensemble holds the folder
+            intruded.append(True)
+            for extra in (["--force"], ["--seed", "2", "--force"], ["--seed", "2"], ["--resume"]):
+                code = main(argv + extra)
+                inner.append((extra, code, capsys.readouterr().err))
+        return rows
+
+    monkeypatch.setattr(ens, "run_batch", batch_then_intrude)
+    assert main(argv) == 0
+    monkeypatch.setattr(ens, "run_batch", real_batch)
+    assert len(inner) == 4
+    for extra, code, err in inner:
+        assert code == 2 and one_line(err), (extra, err)
+        assert f"pid {os.getpid()} on host {socket.gethostname()}" in err, (extra, err)
+    capsys.readouterr()
+    ref = tmp_path / "ref"
+    assert main(argv[:3] + [str(ref)] + argv[4:]) == 0
+    drop = lambda rows: [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]  # noqa: E731
+    lines = [json.loads(x) for x in (out / "members.jsonl").read_text().splitlines()]
+    ref_lines = [json.loads(x) for x in (ref / "members.jsonl").read_text().splitlines()]
+    assert sorted(r["member"] for r in lines) == [0, 1, 2, 3]  # nobody ran twice
+    assert drop(sorted(lines, key=lambda r: r["member"])) == drop(sorted(ref_lines, key=lambda r: r["member"]))
+    assert json.loads((out / "ensemble.json").read_text())["seed"] == 1
+    assert not (out / "run.lock").exists()  # released at the end
+
+
+def test_existing_ensemble_advice_names_resume_first(tmp_path, capsys):
+    """An ensemble folder (finished or killed) is refused pointing at --resume before
+    --force, and --resume then continues it."""
+    out = tmp_path / "ens"
+    argv = ["ensemble", ENSEMBLE, "--out", out, "--members", "3", "--quiet"]
+    code, _, err = run(capsys, *argv)
+    assert code == 0, err
+    for name in ("ensemble.csv", "ensemble.json"):  # as a kill before the end leaves it
+        (out / name).unlink()
+    code, _, err = run(capsys, *argv)
+    assert code == 2 and one_line(err), err
+    assert "--resume" in err, err
+    if "--force" in err:
+        assert err.index("--resume") < err.index("--force"), err
+    code, _, err = run(capsys, *argv, "--resume")
+    assert code == 0, err
+    assert (out / "ensemble.csv").is_file()

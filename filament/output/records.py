@@ -10,9 +10,10 @@ A run marks its folder with :data:`RUN_MARKER` before it writes anything else th
 ``--force`` replaces only a folder so marked, and then removes only the files a run
 writes (its frames, checkpoints, history, ...), never files a user put beside them.
 
-A run holds ``run.lock`` (an ``flock``) while it writes into its folder: a second run
-into the same folder is refused naming the holder (pid, host); the kernel drops the
-lock of a killed run, so a stale file never blocks ``--resume``.  A failed write
+A run, or an ensemble, holds ``run.lock`` (an ``flock``) while it writes into its
+folder: a second one into the same folder is refused naming the holder (pid, host);
+the kernel drops the lock of a killed process, so a stale file never blocks
+``--resume``.  A failed write
 (disk full, ...) becomes :class:`RunIOError`, which the CLI reports in one line with
 exit status :data:`EXIT_IO_ERROR`.
 """
@@ -121,12 +122,14 @@ def write_json_atomic(path: Path, obj) -> None:
 
 
 class RunLock:
-    """``FOLDER/run.lock``: an exclusive ``flock`` plus the holder's pid, host and start."""
+    """``FOLDER/run.lock``: an exclusive ``flock`` plus the holder's pid, host and start;
+    ``what`` (``"run"``, ``"ensemble"``) names the holder in the refusal."""
 
     NAME = "run.lock"
 
-    def __init__(self, folder: str | Path):
+    def __init__(self, folder: str | Path, what: str = "run"):
         self.path = Path(folder) / self.NAME
+        self.what = what
         self._fd: int | None = None
 
     @property
@@ -147,8 +150,8 @@ class RunLock:
                 holder = os.pread(fd, 4096, 0).decode("utf-8", "replace")
                 os.close(fd)
                 info = dict(line.split(" ", 1) for line in holder.splitlines() if " " in line)
-                raise SceneError("--out", f"{str(self.path.parent)!r} is in use by another run "
-                                          f"(pid {info.get('pid', '?')} on host {info.get('host', '?')}, "
+                raise SceneError("--out", f"{str(self.path.parent)!r} is in use by another "
+                                          f"{info.get('what', 'run')} (pid {info.get('pid', '?')} on host {info.get('host', '?')}, "
                                           f"started {info.get('started', '?')}); wait for it to end "
                                           "or choose another folder") from None
             except OSError:  # a file system without flock: run unlocked rather than not at all
@@ -163,7 +166,8 @@ class RunLock:
                 continue
             started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
             os.ftruncate(fd, 0)
-            os.pwrite(fd, f"pid {os.getpid()}\nhost {socket.gethostname()}\nstarted {started}\n".encode(), 0)
+            os.pwrite(fd, f"pid {os.getpid()}\nhost {socket.gethostname()}\nstarted {started}\n"
+                          f"what {self.what}\n".encode(), 0)
             self._fd = fd
             return
 

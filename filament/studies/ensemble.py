@@ -51,6 +51,7 @@ The full model's members take ``L`` at the step nearest each chosen time
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -426,15 +427,21 @@ def run_batch(scene: Scene, model: str, times, items: list, frames_root: str | N
 
 # --------------------------------------------------------------------------- the ensemble
 def prepare_out_dir(out: Path, *, force: bool, resume: bool) -> None:
-    """Refuse an ``out`` that already holds results unless ``force`` (clear it, if a
-    filament study wrote it: :func:`filament.output.records.prepare_result_folder`) or
-    ``resume`` (continue the ensemble in it)."""
+    """Refuse an ``out`` that already holds results unless ``force`` (remove the
+    ensemble's files, if a filament study wrote the folder:
+    :func:`filament.output.records.prepare_result_folder`) or ``resume`` (continue the
+    ensemble in it).  Call it holding the folder's lock (:func:`run_ensemble` does)."""
     from ..output.records import prepare_result_folder
 
     if resume:
         if not (out / "ensemble_spec.json").is_file():
             raise SceneError("--resume", f"found no ensemble to resume in {str(out)!r}")
         return
+    if not force and (out / "ensemble_spec.json").is_file():
+        done = "finished" if (out / "ensemble.json").is_file() else "unfinished"
+        raise SceneError("--out", f"{str(out)!r} already holds an {done} ensemble (ensemble_spec.json); "
+                                  "use --resume to continue it, --force to replace it, or choose "
+                                  "another folder")
     prepare_result_folder(out, force=force, command="ensemble", known=_FILES)
 
 
@@ -462,10 +469,10 @@ def run_ensemble(scene: Scene, spec: EnsembleSpec, out: str | Path, *, model: st
                  jobs: int = 1, scheduler: str | None = None, resume: bool = False,
                  force: bool = False, frames: bool = False, batch: int | None = None,
                  quiet: bool = True) -> list[dict]:
-    """Run the ensemble; write the CSV, JSON and figures into ``out``; return the rows."""
-    from ..output.records import write_json_atomic
-    from ..progress import Progress
+    """Run the ensemble; write the CSV, JSON and figures into ``out``; return the rows.
 
+    The folder's lock (``run.lock``, as a run's) is held from before its files are
+    looked at to the end: a second ensemble or run into ``out`` is refused (exit 2)."""
     model = model or scene.model
     out = Path(out).resolve()   # workers never see a path relative to their cwd
     if scene.source and not Path(scene.source).is_absolute():
@@ -486,8 +493,45 @@ def run_ensemble(scene: Scene, spec: EnsembleSpec, out: str | Path, *, model: st
                                             "(pip install 'dask[distributed]')") from None
     identity = dict(spec.describe(), model=model, scene=scene.name,
                     scene_raw=json.loads(json.dumps(scene.raw, default=str)))
-    prepare_out_dir(out, force=force, resume=resume)
+    lock = _hold(out, resume)
+    try:
+        prepare_out_dir(out, force=force, resume=resume)
+        return _run_members(scene, spec, out, model, settings, identity, jobs=jobs,
+                            scheduler=scheduler, resume=resume, frames=frames, batch=batch,
+                            quiet=quiet)
+    finally:
+        lock.release()
+
+
+def _hold(out: Path, resume: bool):
+    """Take the lock of the ensemble folder ``out`` (made if missing), as a run takes its
+    folder's: a second ensemble or run into it is refused, naming the holder."""
+    from ..output.records import RunLock
+
+    if resume and not (out / "ensemble_spec.json").is_file():
+        raise SceneError("--resume", f"found no ensemble to resume in {str(out)!r}")
+    if out.exists() and not out.is_dir():
+        raise SceneError("--out", f"must be a folder, got the file {str(out)!r}")
+    made = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
+    lock = RunLock(out, what="ensemble")
+    try:
+        lock.acquire()
+    except BaseException:
+        if made:
+            with contextlib.suppress(OSError):
+                out.rmdir()
+        raise
+    return lock
+
+
+def _run_members(scene: Scene, spec: EnsembleSpec, out: Path, model: str, settings: list[dict],
+                 identity: dict, *, jobs: int, scheduler: str | None, resume: bool, frames: bool,
+                 batch: int | None, quiet: bool) -> list[dict]:
+    """The members not yet done, then the CSV, JSON and figures; ``out`` is held."""
+    from ..output.records import write_json_atomic
+    from ..progress import Progress
+
     done: dict[int, dict] = {}
     if resume:
         old = json.loads((out / "ensemble_spec.json").read_text())
