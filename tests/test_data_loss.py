@@ -172,3 +172,49 @@ def test_existing_ensemble_advice_names_resume_first(tmp_path, capsys):
     code, _, err = run(capsys, *argv, "--resume")
     assert code == 0, err
     assert (out / "ensemble.csv").is_file()
+
+
+# ---- --resume without frames.pvd ----------------------------------------------------------
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    d = tmp_path_factory.mktemp("ref") / "run"
+    assert main(["run", str(PINNED), "--out", str(d), *SMALL]) == 0
+    return d
+
+
+def _killed_copy(reference: Path, d: Path) -> None:
+    """The reference as if killed after its last-but-one checkpoint."""
+    shutil.copytree(reference, d)
+    (d / "summary.json").unlink()
+    sorted((d / "checkpoints").glob("*.npz"))[-1].unlink()
+
+
+def test_resume_without_frames_pvd_rebuilds_it(reference, tmp_path, capsys):
+    d = tmp_path / "run"
+    _killed_copy(reference, d)
+    (d / "frames.pvd").unlink()
+    code, _, err = run(capsys, "run", PINNED, "--out", d, "--resume", *SMALL)
+    assert code == 0, err
+    assert _pvd(d) == _pvd(reference)
+    for e in _pvd(d):
+        assert (d / e["file"]).read_bytes() == (reference / e["file"]).read_bytes()
+    assert sorted(p.name for p in (d / "frames").iterdir()) == \
+        sorted(p.name for p in (reference / "frames").iterdir())
+    assert "frames.pvd" in err and one_line(err), err  # it says what it did
+
+
+def test_resume_of_several_threads_without_frames_pvd_rebuilds_it(tmp_path, capsys):
+    argv = ["--set", "numerics.nodes=16", "--set", "run.t_end=0.02", "--set", "output.every=2e-3",
+            "--set", "numerics.checkpoint_every=5e-3", "--quiet"]
+    ref = tmp_path / "ref"
+    code, _, err = run(capsys, "run", COMB, "--out", ref, *argv)
+    assert code == 0, err
+    d = tmp_path / "cut"
+    _killed_copy(ref, d)
+    (d / "frames.pvd").unlink()
+    code, _, err = run(capsys, "run", COMB, "--out", d, "--resume", *argv)
+    assert code == 0, err
+    assert _pvd(d) == _pvd(ref)
+    got = sorted(str(p.relative_to(d)) for p in (d / "frames").rglob("*"))
+    assert got == sorted(str(p.relative_to(ref)) for p in (ref / "frames").rglob("*"))
+    assert "frames.pvd" in err and one_line(err), err

@@ -49,6 +49,7 @@ PARTS = {0: "thread", 1: "skeins", 2: "spheres"}
 #: part number -> block name (the ``name`` of its DataSet in frames.pvd, shown by ParaView)
 PART_NAMES = {0: "thread", 1: "skeins", 2: "spheres"}
 _FRAME_RE = re.compile(r"^(thread|skeins|spheres)_(\d{6,})\.vtp$")
+_VTM_RE = re.compile(r"^frame_(\d{6,})\.vtm$")
 _BYTE_ORDER = "LittleEndian" if sys.byteorder == "little" else "BigEndian"
 _VTK_TYPES = {np.dtype(np.float64): "Float64", np.dtype(np.float32): "Float32",
               np.dtype(np.int64): "Int64", np.dtype(np.int32): "Int32",
@@ -253,6 +254,52 @@ def _pvd_text(entries: Sequence[tuple[float, int, str]], names: Mapping[int, str
             f"  <Collection>\n{rows}  </Collection>\n</VTKFile>\n")
 
 
+_TIME_ARRAY = re.compile(rb'<DataArray type="Float64" Name="TimeValue" NumberOfTuples="1" '
+                         rb'NumberOfComponents="1" format="appended" offset="(\d+)"/>')
+_APPENDED = b'<AppendedData encoding="raw">\n_'
+
+
+def frame_file_time(path: Path) -> float | None:
+    """The ``TimeValue`` of a frame file :func:`write_vtp` wrote (None: not such a file,
+    or cut short)."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(1 << 16)
+            start = head.find(_APPENDED)
+            m = _TIME_ARRAY.search(head, 0, start)
+            if start < 0 or m is None:
+                return None
+            fh.seek(start + len(_APPENDED) + int(m.group(1)))
+            raw = fh.read(16)
+    except OSError:
+        return None
+    if len(raw) != 16 or int(np.frombuffer(raw[:8], np.uint64)[0]) != 8:
+        return None
+    t = float(np.frombuffer(raw[8:], np.float64)[0])
+    return t if math.isfinite(t) else None
+
+
+def _entries_from_files(frames_dir: Path, folder: str, sphere_mesh: bool) -> list[dict]:
+    """The entries a ``frames.pvd`` listed, rebuilt from the frame files in ``frames_dir``:
+    every frame whose parts are all there (the thread's file readable), in order."""
+    parts: dict[int, dict[int, str]] = {}
+    for p in frames_dir.iterdir():
+        m = _FRAME_RE.match(p.name)
+        if m:
+            part = {v: k for k, v in PARTS.items()}[m.group(1)]
+            parts.setdefault(int(m.group(2)), {})[part] = p.name
+    want = {0, 1, 2} if sphere_mesh else {0, 1}
+    out = []
+    for i in sorted(parts):
+        if not want <= set(parts[i]):
+            continue   # a frame the kill cut short
+        t = frame_file_time(frames_dir / parts[i][0])
+        if t is None:
+            continue
+        out.extend({"timestep": t, "part": k, "file": f"{folder}/{parts[i][k]}"} for k in sorted(parts[i]))
+    return out
+
+
 def _xyz(rows) -> np.ndarray:
     """(M, 3) from a list of 2- or 3-vectors (z = 0 for 2-D)."""
     out = np.zeros((len(rows), 3))
@@ -289,6 +336,13 @@ class FrameSeries:
         self.times: list[float] = []
         self._next = 0
         self._closed = False
+        if resume_at is not None and resume_entries is None and pvd and not self.pvd_path.exists():
+            # frames.pvd lost (deleted by hand): the frame files say what it listed
+            resume_entries = _entries_from_files(self.frames_dir, folder, sphere_mesh)
+            if resume_entries:
+                print(f"resume: {self.pvd_path} was missing; rebuilt it from the "
+                      f"{sum(e['part'] == 0 for e in resume_entries)} frames in {self.frames_dir}",
+                      file=sys.stderr)
         if resume_at is not None and (resume_entries is not None or self.pvd_path.exists()):
             t_keep = float(resume_at) * (1 + math.copysign(_RESUME_RTOL, resume_at)) + _RESUME_ATOL
             frames: dict[int, list[tuple[float, int, str]]] = {}
@@ -409,12 +463,21 @@ class ThreadFrameSeries:
         self._entries: list[tuple[float, int, str]] = []
         self.times: list[float] = []
         per_thread: dict[str, list[dict]] | None = None
+        listed = None
         if resume_at is not None and self.pvd_path.exists():
+            listed = read_pvd(self.pvd_path)
+        elif resume_at is not None:
+            # frames.pvd lost (deleted by hand): the .vtm files say what it listed
+            listed = self._entries_from_vtm()
+            if listed:
+                print(f"resume: {self.pvd_path} was missing; rebuilt it from the {len(listed)} "
+                      f"frames in {self.frames_dir}", file=sys.stderr)
+        if listed is not None:
             # keep the frames up to t0 (as FrameSeries does), each thread's files with them
             t_keep = float(resume_at) * (1 + math.copysign(_RESUME_RTOL, resume_at)) + _RESUME_ATOL
             per_thread = {name: [] for name in self.names}
             part_of = {v: k for k, v in PART_NAMES.items()}
-            for e in read_pvd(self.pvd_path):
+            for e in listed:
                 vtm = self.run_path / e["file"]
                 if e["timestep"] > t_keep or not vtm.is_file():
                     continue
@@ -436,6 +499,24 @@ class ThreadFrameSeries:
                                   resume_entries=None if per_thread is None else per_thread[name])
                       for name in self.names]
         self._write_pvd()
+
+    def _entries_from_vtm(self) -> list[dict]:
+        """The entries ``frames.pvd`` listed, rebuilt from the ``.vtm`` files (each written
+        after its threads' files): those whose files are all there, with the time of
+        their first thread's file."""
+        out = []
+        numbered = [(int(m.group(1)), p) for p in self.frames_dir.glob("frame_*.vtm")
+                    if (m := _VTM_RE.match(p.name))]
+        for _, vtm in sorted(numbered):
+            try:
+                blocks = read_vtm(vtm)
+            except (OSError, ET.ParseError):
+                continue
+            files = [f for _, sets in blocks for f in sets.values()]
+            t = frame_file_time(files[0]) if files and all(f.is_file() for f in files) else None
+            if t is not None:
+                out.append({"timestep": t, "part": 0, "file": f"frames/{vtm.name}"})
+        return out
 
     @property
     def frame_count(self) -> int:
