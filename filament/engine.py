@@ -698,6 +698,11 @@ def _simulate(fil: "Filament", scene: Scene, run_dir, progress) -> dict:
     def row():
         history.write(fil.diagnostics().values())
 
+    def checkpoint_meta() -> dict:
+        if frames is not None:
+            frames.flush()   # the frames up to the checkpoint are in their files
+        return {"wall_time_s": wall_before + time.perf_counter() - start}
+
     start = time.perf_counter()
     if resume_t is None:
         row()
@@ -707,7 +712,7 @@ def _simulate(fil: "Filament", scene: Scene, run_dir, progress) -> dict:
     stop_reason = ""
     if fil.adaptive:
         status, stop_reason = _run_adaptive(fil, scene, run_dir, progress, history, frames,
-                                            write_frame, row, events, start, wall_before, resume_t)
+                                            write_frame, row, events, checkpoint_meta)
         n_end = 0    # the fixed-step loop below does not run
     while fil.steps < n_end and not (scene.run.stop == "depleted" and fil.all_depleted):
         s = fil.steps
@@ -722,8 +727,7 @@ def _simulate(fil: "Filament", scene: Scene, run_dir, progress) -> dict:
             stop_reason = fil.message
             row()
             write_frame()
-            save_checkpoint(run_dir.checkpoint_dir, fil.state_dict(),
-                            {"wall_time_s": wall_before + time.perf_counter() - start})
+            save_checkpoint(run_dir.checkpoint_dir, fil.state_dict(), checkpoint_meta())
             break
         stop_now = status == "depleted" and fil.all_depleted and scene.run.stop == "depleted"
         if status == "depleted":
@@ -737,8 +741,7 @@ def _simulate(fil: "Filament", scene: Scene, run_dir, progress) -> dict:
             write_frame()
         if (ckpt_steps and s % ckpt_steps == 0) or stop_now or s >= n_end:
             history.flush(durable=True)
-            save_checkpoint(run_dir.checkpoint_dir, fil.state_dict(),
-                            {"wall_time_s": wall_before + time.perf_counter() - start})
+            save_checkpoint(run_dir.checkpoint_dir, fil.state_dict(), checkpoint_meta())
         progress.update(fil.t, f"L={fil.length:.4g} m")
         if stop_now:
             stop_reason = "all skeins depleted"
@@ -780,7 +783,7 @@ def next_after(t: float, interval: float) -> float:
 
 
 def _run_adaptive(fil, scene, run_dir, progress, history, frames, write_frame, row, events,
-                  start, wall_before, resume_t):
+                  checkpoint_meta):
     """The run loop of error-controlled steps: rows and frames at their exact times by
     dense output (:meth:`Filament.at`); no step is shortened to land on them."""
     from .output.checkpoint import save_checkpoint
@@ -837,8 +840,7 @@ def _run_adaptive(fil, scene, run_dir, progress, history, frames, write_frame, r
             history.write(real.diagnostics().values())
             if frames is not None:
                 write_frame_view(real)
-            save_checkpoint(run_dir.checkpoint_dir, real.state_dict(),
-                            {"wall_time_s": wall_before + time.perf_counter() - start})
+            save_checkpoint(run_dir.checkpoint_dir, real.state_dict(), checkpoint_meta())
             return status, reason
         stop_now = status == "depleted" and real.all_depleted and scene.run.stop == "depleted"
         if status == "depleted":
@@ -852,8 +854,7 @@ def _run_adaptive(fil, scene, run_dir, progress, history, frames, write_frame, r
         if real.t >= t_ckpt or done:
             t_ckpt = next_after(real.t, ckpt_dt)
             history.flush(durable=True)
-            save_checkpoint(run_dir.checkpoint_dir, real.state_dict(),
-                            {"wall_time_s": wall_before + time.perf_counter() - start})
+            save_checkpoint(run_dir.checkpoint_dir, real.state_dict(), checkpoint_meta())
         progress.update(min(real.t, t_end), f"L={real.length:.4g} m dt={real.state.sc[KL.S_DTPREV]:.2e} s")
         if stop_now:
             return "depleted", "all skeins depleted"

@@ -326,6 +326,8 @@ def _simulate(ts: ThreadSet, scene: Scene, run_dir, progress) -> dict:
 
     def checkpoint():
         history.flush(durable=True)
+        if frames is not None:
+            frames.flush()
         save_checkpoint(run_dir.checkpoint_dir, ts.state_dict(),
                         {"wall_time_s": wall_before + time.perf_counter() - start})
 

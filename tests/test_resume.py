@@ -95,3 +95,60 @@ def test_sigkill_then_resume_gives_the_uninterrupted_result(reference, tmp_path,
     assert times == ref_times
     for f in _listed_frames(out):
         assert f.exists()
+
+
+# a run killed (SIGKILL, from inside) after frame 3 past its second checkpoint
+KILL_AFTER_CHECKPOINT = """
+import os, signal, sys
+import filament.output.checkpoint as C
+import filament.output.xdmf as X
+from filament.cli import main
+seen = {"checkpoints": 0, "frames": 0}
+save, write = C.save_checkpoint, X.XdmfFrameSeries.write
+def save_counting(*a, **kw):
+    path = save(*a, **kw)
+    seen["checkpoints"] += 1
+    return path
+def write_then_die(self, *a, **kw):
+    out = write(self, *a, **kw)
+    if seen["checkpoints"] >= 2:
+        seen["frames"] += 1
+        if seen["frames"] == 3:
+            os.kill(os.getpid(), signal.SIGKILL)
+    return out
+C.save_checkpoint, X.XdmfFrameSeries.write = save_counting, write_then_die
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_xdmf_run_killed_after_a_checkpoint_resumes_every_frame(tmp_path):
+    """output.format = "xdmf": a run killed between checkpoints keeps, on --resume, every
+    frame up to its checkpoint (frames.h5 is not thrown away) and ends with the frames,
+    history and results of the uninterrupted run."""
+    h5py = pytest.importorskip("h5py")
+    xdmf = ["--set", "output.format=xdmf"]
+    ref = tmp_path / "ref"
+    subprocess.run(_cmd(ref, *xdmf), check=True, env=_env(), cwd=ROOT)
+    out = tmp_path / "run"
+    argv = _cmd(out, *xdmf)[3:]  # after "python -m filament.cli"
+    p = subprocess.run([sys.executable, "-c", KILL_AFTER_CHECKPOINT, *argv], env=_env(), cwd=ROOT)
+    assert p.returncode == -signal.SIGKILL
+    with h5py.File(out / "frames.h5", "r") as h5:  # a killed run's file opens
+        before = {k: float(g.attrs["t"]) for k, g in h5["thread"].items() if g.attrs.get("complete")}
+    p = subprocess.run(_cmd(out, *xdmf, "--resume"), env=_env(), cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert "new frame series" not in p.stderr, p.stderr
+    assert (out / "history.csv").read_bytes() == (ref / "history.csv").read_bytes()
+    got = json.loads((out / "summary.json").read_text())
+    want = json.loads((ref / "summary.json").read_text())
+    for key in ("t50", "t_dep", "L_final", "steps", "events", "stop_reason"):
+        assert got[key] == want[key], key
+    with h5py.File(out / "frames.h5", "r") as a, h5py.File(ref / "frames.h5", "r") as b:
+        assert sorted(a["thread"]) == sorted(b["thread"])
+        for k in b["thread"]:
+            assert a["thread"][k].attrs["t"] == b["thread"][k].attrs["t"]
+            for name in b["thread"][k]:
+                assert (a["thread"][k][name][()] == b["thread"][k][name][()]).all(), (k, name)
+    assert (out / "frames.xdmf").read_text() == (ref / "frames.xdmf").read_text()
+    # the resumed series kept the frames written before the kill up to the checkpoint
+    assert len(before) > 3

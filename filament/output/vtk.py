@@ -429,6 +429,9 @@ class FrameSeries:
         if self.pvd:
             _atomic_write_bytes(self.pvd_path, [_pvd_text(self._entries).encode()], fsync=self.fsync)
 
+    def flush(self) -> None:
+        """Nothing to do: every frame is in its files, and listed, once :meth:`write` returns."""
+
     def close(self) -> None:
         """Nothing is buffered (the .pvd is current after every frame); marks the series done."""
         self._closed = True
@@ -553,6 +556,9 @@ class ThreadFrameSeries:
     def _write_pvd(self) -> None:
         _atomic_write_bytes(self.pvd_path, [_pvd_text(self._entries, {0: "threads"}).encode()],
                             fsync=self.fsync)
+
+    def flush(self) -> None:
+        """Nothing to do: every frame is in its files, and listed, once :meth:`write` returns."""
 
     def close(self) -> None:
         for series in self.parts:

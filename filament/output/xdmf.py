@@ -26,11 +26,16 @@ Crash safety: after frames 1, 2, 4, ..., 256, every 256th frame, from frame 2048
 on after every further eighth of the series, and on :meth:`XdmfFrameSeries.close`,
 the HDF5 file is flushed and then the XML index is rewritten (to a temporary name,
 then ``os.replace``), so a killed run leaves an index whose listed frames are
-complete (the frames after the last rewrite are not listed; a resumed run writes
-them again from its checkpoint).  HDF5 itself is not crash-proof: a process
-killed inside an HDF5 write can leave ``frames.h5`` unreadable, in which case a
-resumed run starts a new series (and says so).  ``filament bench frames`` measures
-the cost of a frame; the numbers are in docs/performance.md.
+complete (the frames after the last rewrite are not listed).  A run also calls
+:meth:`XdmfFrameSeries.flush` before each checkpoint, so every frame up to the
+checkpoint is in the file.  The file is written in the HDF5 1.8 format, which has no
+"open for writing" flag: a killed run's file opens again (a file of the newer format,
+as earlier versions wrote, has the flag cleared first, as ``h5clear -s`` would), and a
+resumed run keeps its frames up to the checkpoint and writes the later ones again.
+HDF5 itself is not crash-proof: should a kill inside an HDF5 write leave the file
+unreadable, ``--resume`` stops with one line and leaves the file as it is.
+``filament bench frames`` measures the cost of a frame; the numbers are in
+docs/performance.md.
 """
 from __future__ import annotations
 
@@ -47,16 +52,100 @@ from .vtk import _RESUME_ATOL, _RESUME_RTOL, _atomic_write_bytes, _xml_name, _xy
 __all__ = ["XdmfFrameSeries", "XDMF_NAME", "H5_NAME"]
 
 XDMF_NAME, H5_NAME = "frames.xdmf", "frames.h5"
+#: the HDF5 file format written: 1.8's, whose superblock has no "open for writing" flag that
+#: would keep a killed run's file from opening again
+_LIBVER = ("v108", "v108")
 _PARTS = ("skeins", "thread")  # the thread collection last: meshio's reader takes the last one
 #: the XML index is rewritten (and the HDF5 file flushed) after frames 1, 2, 4, ..., 256, then
 #: every 256 frames, and from 2048 frames on after every further eighth: a rewrite costs
 #: O(frames), so a long series stays O(frames) in all (about 9 index sizes per frame count)
 _INDEX_EVERY = 256
+#: what h5py raises on a damaged file
+_H5_ERRORS = (OSError, KeyError, RuntimeError, ValueError)
 
 
 def _next_index(n: int) -> int:
     """The frame count at which the index is rewritten next, after a rewrite at ``n``."""
     return min(2 * n, n + max(_INDEX_EVERY, n // 8)) if n > 0 else 1
+
+
+_M32 = 0xFFFFFFFF
+
+
+def _rot(x: int, k: int) -> int:
+    return ((x << k) | (x >> (32 - k))) & _M32
+
+
+def _lookup3(data: bytes, initval: int = 0) -> int:
+    """Bob Jenkins' lookup3 ``hashlittle``: the checksum of HDF5's metadata."""
+    n = len(data)
+    a = b = c = (0xDEADBEEF + n + initval) & _M32
+    i = 0
+    word = lambda j: int.from_bytes(data[j:j + 4], "little")  # noqa: E731
+    while n > 12:
+        a, b, c = (a + word(i)) & _M32, (b + word(i + 4)) & _M32, (c + word(i + 8)) & _M32
+        a = (a - c) & _M32; a ^= _rot(c, 4); c = (c + b) & _M32    # noqa: E702
+        b = (b - a) & _M32; b ^= _rot(a, 6); a = (a + c) & _M32    # noqa: E702
+        c = (c - b) & _M32; c ^= _rot(b, 8); b = (b + a) & _M32    # noqa: E702
+        a = (a - c) & _M32; a ^= _rot(c, 16); c = (c + b) & _M32   # noqa: E702
+        b = (b - a) & _M32; b ^= _rot(a, 19); a = (a + c) & _M32   # noqa: E702
+        c = (c - b) & _M32; c ^= _rot(b, 4); b = (b + a) & _M32    # noqa: E702
+        n -= 12
+        i += 12
+    if n == 0:
+        return c
+    tail = data[i:] + bytes(12 - n)
+    a = (a + int.from_bytes(tail[0:4], "little")) & _M32
+    b = (b + int.from_bytes(tail[4:8], "little")) & _M32
+    c = (c + int.from_bytes(tail[8:12], "little")) & _M32
+    c = ((c ^ b) - _rot(b, 14)) & _M32
+    a = ((a ^ c) - _rot(c, 11)) & _M32
+    b = ((b ^ a) - _rot(a, 25)) & _M32
+    c = ((c ^ b) - _rot(b, 16)) & _M32
+    a = ((a ^ c) - _rot(c, 4)) & _M32
+    b = ((b ^ a) - _rot(a, 14)) & _M32
+    c = ((c ^ b) - _rot(b, 24)) & _M32
+    return c
+
+
+def _repair_superblock(path: Path) -> list[str]:
+    """Undo what a process killed while writing leaves in the superblock of an HDF5 file
+    of format 1.8 or later (version 2 or 3, at the start of the file), as ``h5clear -s
+    -i`` does: clear the "open for writing" flags (version 3), and raise the recorded end
+    of the file to its size (metadata the killed process wrote past it becomes
+    readable).  Returns what was done; nothing is changed unless the superblock's
+    checksum, computed here, matches the stored one."""
+    done = []
+    try:
+        with open(path, "r+b") as fh:
+            head = fh.read(12)
+            if len(head) < 12 or head[:8] != b"\x89HDF\r\n\x1a\n" or head[8] not in (2, 3):
+                return done
+            size = head[9]   # of an address; four follow the flags, then the checksum
+            end = 12 + 4 * size
+            fh.seek(0)
+            block = bytearray(fh.read(end + 4))
+            if len(block) != end + 4 or _lookup3(bytes(block[:end])) != int.from_bytes(block[end:], "little"):
+                return done
+            if block[11]:
+                block[11] = 0
+                done.append("cleared the 'open for writing' flag")
+            base = int.from_bytes(block[12:12 + size], "little")
+            eof_at = 12 + 2 * size
+            eof = int.from_bytes(block[eof_at:eof_at + size], "little")
+            actual = os.fstat(fh.fileno()).st_size - base
+            if actual > eof:
+                block[eof_at:eof_at + size] = actual.to_bytes(size, "little")
+                done.append(f"extended its end of file from {eof} to {actual} bytes")
+            if done:
+                block[end:] = _lookup3(bytes(block[:end])).to_bytes(4, "little")
+                fh.seek(0)
+                fh.write(block)
+                fh.flush()
+                os.fsync(fh.fileno())
+    except OSError:
+        return []
+    return done
 
 
 def _strings(values) -> list[str]:
@@ -114,27 +203,50 @@ class XdmfFrameSeries:
         self._h5 = None
         self._topologies: set[str] = set()
         if resume_at is not None and self.h5_path.exists():
+            self._h5 = self._reopen(h5py)
             try:
-                self._h5 = h5py.File(self.h5_path, "a", libver="latest")
-            except OSError as exc:
-                print(f"note: {self.h5_path} cannot be opened ({exc}); starting a new frame series",
-                      file=sys.stderr)
-            else:
                 self._keep_until(float(resume_at))
+            except _H5_ERRORS as exc:
+                self._h5.close()
+                raise self._unreadable(exc) from None
         if self._h5 is None:
             for p in (self.xdmf_path, self.h5_path):
                 p.unlink(missing_ok=True)
-            self._h5 = h5py.File(self.h5_path, "w", libver="latest")
+            self._h5 = h5py.File(self.h5_path, "w", libver=_LIBVER)
             self._h5.attrs["format"] = "filament frames (XDMF 3 index: frames.xdmf)"
         self._write_xml()
 
     # ---- resume -------------------------------------------------------------------
+    def _reopen(self, h5py):
+        """The killed or finished run's ``frames.h5``, open for appending (its superblock
+        repaired first, :func:`_repair_superblock`)."""
+        _repair_superblock(self.h5_path)
+        try:
+            h5 = h5py.File(self.h5_path, "a", libver=_LIBVER)
+        except _H5_ERRORS as exc:
+            raise self._unreadable(exc) from None
+        return h5
+
+    def _unreadable(self, exc: Exception):
+        """The refusal (exit 2) of a resume whose ``frames.h5`` cannot be read: the file
+        is left as it is, with the frames before the checkpoint."""
+        from ..errors import SceneError
+
+        return SceneError("--resume", f"cannot read {str(self.h5_path)!r} ({exc}), which holds the "
+                                      "frames before the checkpoint; move it away to resume with a "
+                                      "new frame series, or start again with --force")
+
     def _keep_until(self, t0: float) -> None:
         t_keep = t0 * (1 + math.copysign(_RESUME_RTOL, t0)) + _RESUME_ATOL
         thread = self._h5.require_group("thread")
-        frames = sorted(thread.keys())
-        kept = [k for k in frames if "t" in thread[k].attrs and float(thread[k].attrs["t"]) <= t_keep
-                and thread[k].attrs.get("complete", False)]
+        kept = []
+        for k in sorted(thread.keys()):
+            try:
+                a = thread[k].attrs
+                if a.get("complete", False) and float(a["t"]) <= t_keep:
+                    kept.append(k)
+            except (KeyError, OSError, RuntimeError):
+                pass   # a frame the kill cut short
         for part in _PARTS:
             g = self._h5.require_group(part)
             for k in list(g.keys()):
@@ -200,7 +312,8 @@ class XdmfFrameSeries:
     def _store(self, part: str, key: str, t: float, points: np.ndarray,
                point_data: Mapping[str, np.ndarray], fields: Mapping[str, float]) -> str:
         """Write one part of a frame into the HDF5 file; returns its XML fragment."""
-        g = self._h5.require_group(part).create_group(key)
+        # in creation order: the index a resumed run rebuilds lists the arrays as they came
+        g = self._h5.require_group(part).create_group(key, track_order=True)
         arrays = {}
         pts = np.ascontiguousarray(points, np.float64)
         n = len(pts)
@@ -265,6 +378,15 @@ class XdmfFrameSeries:
                 with open(self.h5_path, "rb") as fh:
                     os.fsync(fh.fileno())
         _atomic_write_bytes(self.xdmf_path, [text.encode()], fsync=self.fsync)
+
+    def flush(self) -> None:
+        """Hand every frame written so far to the OS (``fsync``: to the disk), so that a
+        process killed later leaves them in the file; the index is not rewritten (a
+        resumed run rebuilds it from the file)."""
+        self._h5.flush()
+        if self.fsync:
+            with open(self.h5_path, "rb") as fh:
+                os.fsync(fh.fileno())
 
     def close(self) -> None:
         """Write the final XML index and close the HDF5 file."""
