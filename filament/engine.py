@@ -673,11 +673,13 @@ def _simulate(fil: "Filament", scene: Scene, run_dir, progress) -> dict:
     ckpt_steps = every_steps(scene.numerics.checkpoint_every, 0) if scene.numerics.checkpoint_every > 0 else (10 * frame_steps or max(1, n_end // 20))
     resume_t = None
     wall_before = 0.0
+    events = []   # the checkpoint carries the events up to its state
     if run_dir.resume:
         state, meta = load_checkpoint(run_dir.checkpoint_dir)
         fil.load_state_dict(state)
         resume_t = fil.t
         wall_before = float(meta.get("wall_time_s", 0.0))
+        events = list(meta.get("events", []))
     history = HistoryWriter(run_dir.path / "history.csv", history_columns(fil), resume_at=resume_t)
     frames = None
     if frame_steps:
@@ -701,16 +703,17 @@ def _simulate(fil: "Filament", scene: Scene, run_dir, progress) -> dict:
     def checkpoint_meta() -> dict:
         if frames is not None:
             frames.flush()   # the frames up to the checkpoint are in their files
-        return {"wall_time_s": wall_before + time.perf_counter() - start}
+        return {"wall_time_s": wall_before + time.perf_counter() - start, "events": events}
 
     start = time.perf_counter()
     if resume_t is None:
         row()
         write_frame()
-    events = []
     status = "running"
     stop_reason = ""
-    if fil.adaptive:
+    finished = resume_t is not None and (scene.run.stop == "depleted" and fil.all_depleted
+                                         or fil.t >= scene.run.t_end * (1 - 1e-12))
+    if fil.adaptive and not finished:
         status, stop_reason = _run_adaptive(fil, scene, run_dir, progress, history, frames,
                                             write_frame, row, events, checkpoint_meta)
         n_end = 0    # the fixed-step loop below does not run
@@ -751,7 +754,9 @@ def _simulate(fil: "Filament", scene: Scene, run_dir, progress) -> dict:
         frames.close()
     exit_status = {"blowup": 3, "ill-posed": 4, "singular": 3}.get(status, 0)
     if not stop_reason:
-        stop_reason = "reached run.t_end"
+        # a resumed run that had already finished says why it stopped as it did
+        stop_reason = "all skeins depleted" if scene.run.stop == "depleted" and fil.all_depleted \
+            else "reached run.t_end"
     return {
         "t_dep": fil.t_dep, "t50": fil.t50, "L_final": fil.length, "Lmax": scene.max_length,
         "depleted": fil.all_depleted, "steps": fil.steps,

@@ -286,11 +286,13 @@ def _simulate(ts: ThreadSet, scene: Scene, run_dir, progress) -> dict:
 
     resume_t = None
     wall_before = 0.0
+    events: list[dict] = []   # the checkpoint carries the events up to its state
     if run_dir.resume:
         state, meta = load_checkpoint(run_dir.checkpoint_dir)
         ts.load_state_dict(state)
         resume_t = ts.t
         wall_before = float(meta.get("wall_time_s", 0.0))
+        events = list(meta.get("events", []))
     history = HistoryWriter(run_dir.path / "history.csv", ["thread"] + history_columns(ts.threads[0]),
                             resume_at=resume_t)
     frames = None
@@ -302,7 +304,6 @@ def _simulate(ts: ThreadSet, scene: Scene, run_dir, progress) -> dict:
             from .engine import _write_flow
             _write_flow(ts.threads[0], run_dir)
     start = time.perf_counter()
-    events: list[dict] = []
 
     def views(t=None):
         """Each thread at time t (dense output of the running ones), or as it is."""
@@ -329,7 +330,7 @@ def _simulate(ts: ThreadSet, scene: Scene, run_dir, progress) -> dict:
         if frames is not None:
             frames.flush()
         save_checkpoint(run_dir.checkpoint_dir, ts.state_dict(),
-                        {"wall_time_s": wall_before + time.perf_counter() - start})
+                        {"wall_time_s": wall_before + time.perf_counter() - start, "events": events})
 
     def depletions() -> list[int]:
         """Record the depletions since the last call; the threads that have stopped."""
@@ -341,7 +342,11 @@ def _simulate(ts: ThreadSet, scene: Scene, run_dir, progress) -> dict:
     if resume_t is None:
         rows(ts.threads)
         write_frame(ts.threads)
-    if ts.adaptive:
+    if resume_t is not None and not ts.running.any():
+        status, reason = "depleted", "all skeins depleted"   # it had finished
+    elif resume_t is not None and ts.t >= scene.run.t_end * (1 - 1e-12):
+        status, reason = "running", "reached run.t_end"
+    elif ts.adaptive:
         status, reason = _run_adaptive(ts, scene, views, rows, running_rows, write_frame,
                                        checkpoint, depletions, progress)
     else:

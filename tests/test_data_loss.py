@@ -218,3 +218,88 @@ def test_resume_of_several_threads_without_frames_pvd_rebuilds_it(tmp_path, caps
     got = sorted(str(p.relative_to(d)) for p in (d / "frames").rglob("*"))
     assert got == sorted(str(p.relative_to(ref)) for p in (ref / "frames").rglob("*"))
     assert "frames.pvd" in err and one_line(err), err
+
+
+# ---- --resume keeps the events -------------------------------------------------------------
+def _events_reference(tmp_path, scene, argv):
+    """A finished run, and the same run with checkpoints close enough together that the
+    last-but-one falls between its last two events."""
+    ref = tmp_path / "ref"
+    assert main(["run", str(scene), "--out", str(ref), *argv]) == 0
+    events = summary(ref)["events"]
+    assert len(events) >= 2, events
+    gap = events[-1]["t"] - events[-2]["t"]
+    assert gap > 0, events
+    return ref, events, gap
+
+
+def _same_results(got: dict, ref: dict) -> None:
+    for key in ("events", "stop_reason", "status", "t_dep", "t50", "L_final", "steps", "depleted"):
+        assert got[key] == ref[key], key
+
+
+def test_resume_keeps_the_events_of_one_thread(tmp_path, capsys):
+    # the tail skein smaller than the head's: the two deplete at different times
+    argv = ["--model", "filament", "--set", "numerics.nodes=16", "--set", "tail.radius=40e-6",
+            "--set", "output.every=0.05", "--quiet"]
+    ref, events, gap = _events_reference(tmp_path, TWO_SKEINS, argv)
+    # resuming the finished run changes nothing
+    done = tmp_path / "done"
+    shutil.copytree(ref, done)
+    (done / "summary.json").unlink()
+    code, _, err = run(capsys, "run", TWO_SKEINS, "--out", done, "--resume", *argv)
+    assert code == 0, err
+    _same_results(summary(done), summary(ref))
+    assert (done / "history.csv").read_bytes() == (ref / "history.csv").read_bytes()
+    # resuming from a checkpoint between the last two events keeps the earlier ones
+    every = ["--set", f"numerics.checkpoint_every={gap / 3!r}"]
+    full = tmp_path / "full"
+    assert main(["run", str(TWO_SKEINS), "--out", str(full), *argv, *every]) == 0
+    _same_results(summary(full), summary(ref))
+    cut = tmp_path / "cut"
+    _killed_copy(full, cut)
+    code, _, err = run(capsys, "run", TWO_SKEINS, "--out", cut, "--resume", *argv, *every)
+    assert code == 0, err
+    _same_results(summary(cut), summary(ref))
+
+
+def test_resume_keeps_the_events_of_several_threads(tmp_path, capsys):
+    argv = ["--set", "numerics.nodes=16", "--set", "output.every=0.02", "--quiet"]
+    ref, events, gap = _events_reference(tmp_path, COMB, argv)
+    assert len(events) == 5  # one per skein
+    done = tmp_path / "done"
+    shutil.copytree(ref, done)
+    (done / "summary.json").unlink()
+    code, _, err = run(capsys, "run", COMB, "--out", done, "--resume", *argv)
+    assert code == 0, err
+    _same_results(summary(done), summary(ref))
+    assert (done / "history.csv").read_bytes() == (ref / "history.csv").read_bytes()
+    every = ["--set", f"numerics.checkpoint_every={gap / 3!r}"]
+    full = tmp_path / "full"
+    assert main(["run", str(COMB), "--out", str(full), *argv, *every]) == 0
+    cut = tmp_path / "cut"
+    _killed_copy(full, cut)
+    code, _, err = run(capsys, "run", COMB, "--out", cut, "--resume", *argv, *every)
+    assert code == 0, err
+    _same_results(summary(cut), summary(full))
+    assert summary(cut)["threads"] == {k: dict(v) for k, v in summary(full)["threads"].items()}
+
+
+@pytest.mark.parametrize("scene, argv", [
+    (TWO_SKEINS, ["--model", "filament", "--set", "tail.radius=40e-6"]),
+    (COMB, []),
+], ids=["one thread", "several threads"])
+def test_resuming_a_finished_error_controlled_run_changes_nothing(tmp_path, capsys, scene, argv):
+    argv = [*argv, "--set", "numerics.nodes=16", "--set", "numerics.rtol=1e-3",
+            "--set", "output.every=0.05", "--quiet"]
+    ref = tmp_path / "ref"
+    assert main(["run", str(scene), "--out", str(ref), *argv]) == 0
+    assert summary(ref)["stop_reason"] == "all skeins depleted"
+    done = tmp_path / "done"
+    shutil.copytree(ref, done)
+    (done / "summary.json").unlink()
+    code, _, err = run(capsys, "run", scene, "--out", done, "--resume", *argv)
+    assert code == 0, err
+    _same_results(summary(done), summary(ref))
+    assert (done / "history.csv").read_bytes() == (ref / "history.csv").read_bytes()
+    assert _pvd(done) == _pvd(ref)
