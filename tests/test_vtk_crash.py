@@ -175,3 +175,37 @@ def test_xdmf_sigkill_at_random_moments_then_resume(tmp_path):
         counts.append(s.frame_count)
     assert counts and counts[-1] > 0
     print("frames kept after each kill:", counts)
+
+
+OLD_FORMAT_CHILD = textwrap.dedent("""
+    import os, signal, sys
+    from pathlib import Path
+    import filament.output.xdmf as X
+    from filament.output.vtk_synthetic import synthetic_frame
+    X._LIBVER = "latest"   # the format earlier versions wrote: it flags an open file
+    s = X.XdmfFrameSeries(Path(sys.argv[1]), fsync=False)
+    pts, pd, sk, fd = synthetic_frame(50, 0.5)
+    for k in range(7):
+        pd["tension"][0] = 1e-3 * k
+        s.write(1e-3 * k, pts, pd, skeins=sk, field_data=fd)
+    s.flush()
+    os.kill(os.getpid(), signal.SIGKILL)
+""")
+
+
+def test_xdmf_resume_opens_a_killed_file_of_the_newer_format(tmp_path):
+    """A frames.h5 of HDF5's newer format, killed while open for writing (as earlier
+    versions left it), is opened by a resume and keeps its frames."""
+    h5py = pytest.importorskip("h5py")
+    from filament.output.xdmf import XdmfFrameSeries
+
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    child = subprocess.run([sys.executable, "-c", OLD_FORMAT_CHILD, str(tmp_path)], env=env)
+    assert child.returncode == -signal.SIGKILL
+    with pytest.raises(OSError, match="already open for write"):
+        h5py.File(tmp_path / "frames.h5", "r")
+    s = XdmfFrameSeries(tmp_path, resume_at=4e-3, fsync=False)
+    assert s.times == [1e-3 * k for k in range(5)]
+    s.close()
+    _check_xdmf(tmp_path, 50)
+    assert len(_xdmf_listed(tmp_path)) == 5

@@ -29,9 +29,10 @@ then ``os.replace``), so a killed run leaves an index whose listed frames are
 complete (the frames after the last rewrite are not listed).  A run also calls
 :meth:`XdmfFrameSeries.flush` before each checkpoint, so every frame up to the
 checkpoint is in the file.  The file is written in the HDF5 1.8 format, which has no
-"open for writing" flag: a killed run's file opens again (a file of the newer format,
-as earlier versions wrote, has the flag cleared first, as ``h5clear -s`` would), and a
-resumed run keeps its frames up to the checkpoint and writes the later ones again.
+"open for writing" flag: a killed run's file opens again.  A resumed run first repairs
+the superblock as ``h5clear -s -i`` would (:func:`_repair_superblock`: the flag of a file
+of the newer format, as earlier versions wrote, and an end of file a kill inside a flush
+left short), keeps its frames up to the checkpoint and writes the later ones again.
 HDF5 itself is not crash-proof: should a kill inside an HDF5 write leave the file
 unreadable, ``--resume`` stops with one line and leaves the file as it is.
 ``filament bench frames`` measures the cost of a frame; the numbers are in
