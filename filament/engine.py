@@ -683,11 +683,13 @@ def _simulate(fil: "Filament", scene: Scene, run_dir, progress) -> dict:
     ckpt_steps = every_steps(scene.numerics.checkpoint_every, 0) if scene.numerics.checkpoint_every > 0 else (10 * frame_steps or max(1, n_end // 20))
     resume_t = None
     wall_before = 0.0
+    events = []   # the checkpoint carries the events up to its state
     if run_dir.resume:
         state, meta = load_checkpoint(run_dir.checkpoint_dir)
         fil.load_state_dict(state)
         resume_t = fil.t
         wall_before = float(meta.get("wall_time_s", 0.0))
+        events = list(meta.get("events", []))
     history = HistoryWriter(run_dir.path / "history.csv", history_columns(fil), resume_at=resume_t)
     frames = None
     if frame_steps:
@@ -708,17 +710,23 @@ def _simulate(fil: "Filament", scene: Scene, run_dir, progress) -> dict:
     def row():
         history.write(fil.diagnostics().values())
 
+    def checkpoint_meta() -> dict:
+        if frames is not None:
+            frames.flush()   # the frames up to the checkpoint are in their files
+        return {"wall_time_s": wall_before + time.perf_counter() - start, "events": events}
+
     compile_s = progress.warm_up(fil.warm_up)
     start = time.perf_counter()
     if resume_t is None:
         row()
         write_frame()
-    events = []
     status = "running"
     stop_reason = ""
-    if fil.adaptive:
+    finished = resume_t is not None and (scene.run.stop == "depleted" and fil.all_depleted
+                                         or fil.t >= scene.run.t_end * (1 - 1e-12))
+    if fil.adaptive and not finished:
         status, stop_reason = _run_adaptive(fil, scene, run_dir, progress, history, frames,
-                                            write_frame, row, events, start, wall_before, resume_t)
+                                            write_frame, row, events, checkpoint_meta)
         n_end = 0    # the fixed-step loop below does not run
     while fil.steps < n_end and not (scene.run.stop == "depleted" and fil.all_depleted):
         s = fil.steps
@@ -733,8 +741,7 @@ def _simulate(fil: "Filament", scene: Scene, run_dir, progress) -> dict:
             stop_reason = fil.message
             row()
             write_frame()
-            save_checkpoint(run_dir.checkpoint_dir, fil.state_dict(),
-                            {"wall_time_s": wall_before + time.perf_counter() - start})
+            save_checkpoint(run_dir.checkpoint_dir, fil.state_dict(), checkpoint_meta())
             break
         stop_now = status == "depleted" and fil.all_depleted and scene.run.stop == "depleted"
         if status == "depleted":
@@ -748,8 +755,7 @@ def _simulate(fil: "Filament", scene: Scene, run_dir, progress) -> dict:
             write_frame()
         if (ckpt_steps and s % ckpt_steps == 0) or stop_now or s >= n_end:
             history.flush(durable=True)
-            save_checkpoint(run_dir.checkpoint_dir, fil.state_dict(),
-                            {"wall_time_s": wall_before + time.perf_counter() - start})
+            save_checkpoint(run_dir.checkpoint_dir, fil.state_dict(), checkpoint_meta())
         progress.update(fil.t, f"L={fil.length:.4g} m")
         if stop_now:
             stop_reason = "all skeins depleted"
@@ -759,7 +765,9 @@ def _simulate(fil: "Filament", scene: Scene, run_dir, progress) -> dict:
         frames.close()
     exit_status = {"blowup": 3, "ill-posed": 4, "singular": 3}.get(status, 0)
     if not stop_reason:
-        stop_reason = "reached run.t_end"
+        # a resumed run that had already finished says why it stopped as it did
+        stop_reason = "all skeins depleted" if scene.run.stop == "depleted" and fil.all_depleted \
+            else "reached run.t_end"
     return {
         "t_dep": fil.t_dep, "t50": fil.t50, "L_final": fil.length, "Lmax": scene.max_length,
         "depleted": fil.all_depleted, "steps": fil.steps,
@@ -791,7 +799,7 @@ def next_after(t: float, interval: float) -> float:
 
 
 def _run_adaptive(fil, scene, run_dir, progress, history, frames, write_frame, row, events,
-                  start, wall_before, resume_t):
+                  checkpoint_meta):
     """The run loop of error-controlled steps: rows and frames at their exact times by
     dense output (:meth:`Filament.at`); no step is shortened to land on them."""
     from .output.checkpoint import save_checkpoint
@@ -848,8 +856,7 @@ def _run_adaptive(fil, scene, run_dir, progress, history, frames, write_frame, r
             history.write(real.diagnostics().values())
             if frames is not None:
                 write_frame_view(real)
-            save_checkpoint(run_dir.checkpoint_dir, real.state_dict(),
-                            {"wall_time_s": wall_before + time.perf_counter() - start})
+            save_checkpoint(run_dir.checkpoint_dir, real.state_dict(), checkpoint_meta())
             return status, reason
         stop_now = status == "depleted" and real.all_depleted and scene.run.stop == "depleted"
         if status == "depleted":
@@ -863,8 +870,7 @@ def _run_adaptive(fil, scene, run_dir, progress, history, frames, write_frame, r
         if real.t >= t_ckpt or done:
             t_ckpt = next_after(real.t, ckpt_dt)
             history.flush(durable=True)
-            save_checkpoint(run_dir.checkpoint_dir, real.state_dict(),
-                            {"wall_time_s": wall_before + time.perf_counter() - start})
+            save_checkpoint(run_dir.checkpoint_dir, real.state_dict(), checkpoint_meta())
         progress.update(min(real.t, t_end), f"L={real.length:.4g} m dt={real.state.sc[KL.S_DTPREV]:.2e} s")
         if stop_now:
             return "depleted", "all skeins depleted"
