@@ -32,7 +32,8 @@ checkpoint is in the file.  The file is written in the HDF5 1.8 format, which ha
 "open for writing" flag: a killed run's file opens again.  A resumed run first repairs
 the superblock as ``h5clear -s -i`` would (:func:`_repair_superblock`: the flag of a file
 of the newer format, as earlier versions wrote, and an end of file a kill inside a flush
-left short), keeps its frames up to the checkpoint and writes the later ones again.
+left short), copies its frames up to the checkpoint into a new file that replaces it
+(the killed file is only read, never edited), and writes the later ones again.
 HDF5 itself is not crash-proof: should a kill inside an HDF5 write leave the file
 unreadable, ``--resume`` stops with one line and leaves the file as it is.
 ``filament bench frames`` measures the cost of a frame; the numbers are in
@@ -204,12 +205,7 @@ class XdmfFrameSeries:
         self._h5 = None
         self._topologies: set[str] = set()
         if resume_at is not None and self.h5_path.exists():
-            self._h5 = self._reopen(h5py)
-            try:
-                self._keep_until(float(resume_at))
-            except _H5_ERRORS as exc:
-                self._h5.close()
-                raise self._unreadable(exc) from None
+            self._h5 = self._kept_until(h5py, float(resume_at))
         if self._h5 is None:
             for p in (self.xdmf_path, self.h5_path):
                 p.unlink(missing_ok=True)
@@ -218,14 +214,51 @@ class XdmfFrameSeries:
         self._write_xml()
 
     # ---- resume -------------------------------------------------------------------
-    def _reopen(self, h5py):
-        """The killed or finished run's ``frames.h5``, open for appending (its superblock
-        repaired first, :func:`_repair_superblock`)."""
+    def _kept_until(self, h5py, t0: float):
+        """A new ``frames.h5`` holding the killed or finished run's frames with
+        ``t <= t0``, open for appending.  The killed file is only read (its superblock
+        repaired first, :func:`_repair_superblock`): its frames up to the checkpoint are
+        copied into a temporary file, which then replaces it.  Editing the killed file in
+        place (deleting the later frames) would have HDF5 rewrite the link index a kill
+        may have left half written."""
         _repair_superblock(self.h5_path)
+        tmp = self.h5_path.with_name(self.h5_path.name + ".resume")
+        t_keep = t0 * (1 + math.copysign(_RESUME_RTOL, t0)) + _RESUME_ATOL
         try:
-            h5 = h5py.File(self.h5_path, "a", libver=_LIBVER)
+            with h5py.File(self.h5_path, "r") as src, h5py.File(tmp, "w", libver=_LIBVER) as dst:
+                for key, value in src.attrs.items():
+                    dst.attrs[key] = value
+                thread = src["thread"] if "thread" in src else {}
+                kept = []
+                for k in sorted(thread.keys()):
+                    try:
+                        a = thread[k].attrs
+                        if a.get("complete", False) and float(a["t"]) <= t_keep:
+                            kept.append((float(a["t"]), k))
+                    except _H5_ERRORS:
+                        pass   # a frame the kill cut short
+                for part in _PARTS:
+                    g = dst.require_group(part)
+                    if part not in src:
+                        continue
+                    for _, k in kept:
+                        if k in src[part]:
+                            src.copy(src[part][k], g, name=k)
+                if "topology" in src:   # the connectivity the frames' topologies share
+                    src.copy(src["topology"], dst, name="topology")
         except _H5_ERRORS as exc:
+            tmp.unlink(missing_ok=True)
             raise self._unreadable(exc) from None
+        if self.fsync:
+            with open(tmp, "rb") as fh:
+                os.fsync(fh.fileno())
+        os.replace(tmp, self.h5_path)
+        self._h5 = h5 = h5py.File(self.h5_path, "a", libver=_LIBVER)
+        self.times = [t for t, _ in kept]
+        for _, k in kept:
+            for part in _PARTS:
+                if k in h5[part]:
+                    self._fragments[part].append(self._fragment_from(h5, part, k))
         return h5
 
     def _unreadable(self, exc: Exception):
@@ -236,29 +269,6 @@ class XdmfFrameSeries:
         return SceneError("--resume", f"cannot read {str(self.h5_path)!r} ({exc}), which holds the "
                                       "frames before the checkpoint; move it away to resume with a "
                                       "new frame series, or start again with --force")
-
-    def _keep_until(self, t0: float) -> None:
-        t_keep = t0 * (1 + math.copysign(_RESUME_RTOL, t0)) + _RESUME_ATOL
-        thread = self._h5.require_group("thread")
-        kept = []
-        for k in sorted(thread.keys()):
-            try:
-                a = thread[k].attrs
-                if a.get("complete", False) and float(a["t"]) <= t_keep:
-                    kept.append(k)
-            except (KeyError, OSError, RuntimeError):
-                pass   # a frame the kill cut short
-        for part in _PARTS:
-            g = self._h5.require_group(part)
-            for k in list(g.keys()):
-                if k not in kept:
-                    del g[k]
-        for k in kept:
-            self.times.append(float(thread[k].attrs["t"]))
-            for part in _PARTS:
-                if k in self._h5[part]:
-                    self._fragments[part].append(self._fragment_from_h5(part, k))
-        self._h5.flush()
 
     # ---- writing --------------------------------------------------------------------
     @property
@@ -304,8 +314,8 @@ class XdmfFrameSeries:
         rows.append("</Grid>")
         return "\n".join(rows)
 
-    def _fragment_from_h5(self, part: str, key: str) -> str:
-        g = self._h5[part][key]
+    def _fragment_from(self, h5, part: str, key: str) -> str:
+        g = h5[part][key]
         arrays = {name: (ds.shape, ds.dtype) for name, ds in g.items()}
         fields = dict(zip(_strings(g.attrs.get("field_names", [])), g.attrs.get("field_values", [])))
         return self._fragment(part, float(g.attrs["t"]), arrays, fields, g["points"].shape[0], key)
