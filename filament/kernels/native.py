@@ -5,8 +5,13 @@ install (``pip install .`` or ``-e .``).  Its functions are registered with LLVM
 name, so the kernels that call them are cached by numba like any other: the cached
 code refers to the symbol, which is bound again here at every start.
 
-:func:`block_banded_solve` is the step's linear solve (the algorithm is described at
-the top of :file:`core/block_solve.c`).
+:func:`step_solve` builds the interior nodes' rows and every inextensibility row of one
+step's system and solves it (:file:`core/rows.h` holds those equations,
+:file:`core/block_solve.c` the solve and its algorithm); :func:`block_banded_solve`
+solves an assembled system; :func:`step_rows` writes the rows without solving (tests,
+profiles); :func:`bending_stencil` is the rows' fourth-derivative stencil, for the
+nonlocal operator's force.  Integer arguments are C ``long`` (64 bits on Linux and
+macOS), arrays C-contiguous float64 (refused at compile time otherwise).
 """
 import llvmlite.binding as llvm
 from numba import njit, types
@@ -25,14 +30,12 @@ for _name, _address in _core.addresses.items():
     llvm.add_symbol(_name, _address)
 
 _f64p = types.CPointer(types.float64)
-_block_solve = types.ExternalFunction(
-    "filament_block_solve",
-    types.float64(_f64p, _f64p, types.long_, types.long_, types.long_, types.long_,
-                  types.long_, types.long_))
-_sweep_from_tail = types.ExternalFunction(
-    "filament_sweep_from_tail", types.intc(_f64p, types.long_, types.long_))
 _L = types.long_
 _F = types.float64
+_block_solve = types.ExternalFunction(
+    "filament_block_solve", types.float64(_f64p, _f64p, _L, _L, _L, _L, _L, _L))
+_sweep_from_tail = types.ExternalFunction(
+    "filament_sweep_from_tail", types.intc(_f64p, _L, _L))
 _step_solve = types.ExternalFunction(
     "filament_step_solve",
     types.float64(_f64p, _f64p, _L, _L, _L, _f64p, _f64p, _f64p, _f64p, _f64p, _f64p, _f64p,

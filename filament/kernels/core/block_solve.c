@@ -1,4 +1,6 @@
-/* The block-banded solve of one time step's coupled position-tension system.
+/* The block-banded solve of one time step's coupled position-tension system; for the
+ * step itself (filament_step_solve) each interior row is built (rows.h) just before the
+ * sweep eliminates it, so the rows are never assembled in full.
  *
  * The unknowns are interleaved node by node, block i = (x_i, tau_(i-1)) with tau_j the
  * tension of segment j (block 0's tension is a dummy), so the matrix is block
