@@ -651,7 +651,8 @@ def history_columns(fil: Filament) -> list[str]:
 
 def simulate(scene: Scene, run_dir, progress) -> dict:
     """Run the full model on a scene of one thread (a scene of several:
-    :func:`filament.simulation.simulate`) to the scene's stop condition; write history, frames, checkpoints.
+    :func:`filament.simulation.simulate`) to the scene's stop condition; write history,
+    frames, checkpoints.
 
     A failed write (disk full, ...) raises RunIOError with the simulated time and the
     summary values known then (the runner reports it and writes an io_error summary).

@@ -9,10 +9,10 @@ t^(n+1), in one banded linear system per step (linearly implicit BDF2, "SBDF2"):
 2. the geometry of the extrapolated shape (segment directions, node tangents), the
    flow there, the BDF history, the frozen coefficients (:func:`geometry`,
    :func:`flow_at_shape`, :func:`history`, :func:`frozen_coefficients`);
-3. the end rows (:mod:`.ends`, :func:`assemble`), and the interior nodes' motion rows
-   and the inextensibility rows (the compiled core's ``core/rows.h``), solved
-   (:mod:`.native`, the compiled core; :func:`solve_coupled`) for three right-hand sides: the solution is
-   affine in the two peel speeds;
+3. the end rows (:mod:`.ends`, :func:`assemble`); the interior nodes' motion rows and
+   the inextensibility rows, built and solved by the compiled core (:mod:`.native`,
+   :func:`solve_coupled`) for three right-hand sides: the solution is affine in the two
+   peel speeds;
 4. the peel speeds from the peel laws (:func:`peel_speeds`), the stored thread and
    depletion (:mod:`.skein`);
 5. the new shape (:func:`combine`), and a second solve where the linearisation was
