@@ -188,55 +188,49 @@ INLINE double normalize_row(double *restrict blk, double *restrict rhs, long i, 
     return fmin(rel, srel);
 }
 
-/* The small dense operations on blocks, on local copies: the blocks of one array may
- * alias each other as far as the compiler knows, so every operation loads its operands
- * once into locals (registers, the sizes being constants) and stores its result once. */
-/* T -= A F for b x b blocks, over rows r < m and columns c < nc of T and the inner
- * index k < kk: the entries outside are known zeros of A or F, or of no use.  Only
- * those entries are loaded, all of them before any is stored. */
-INLINE void block_update(double *T, const double *A, const double *F, long m, long kk, long nc,
-                         const long b)
+/* The small dense operations on blocks work on local copies: the blocks of one array
+ * may alias each other as far as the compiler knows, so each operation loads its
+ * operands once into locals (registers, the sizes being constants) and stores its
+ * result once.
+ *
+ * T -= A F over rows r < m and columns c < nc of T and the inner index k < kk (the
+ * entries outside are known zeros of A or F, or of no use), with the row strides ts,
+ * as, fs of T, A and F: b for a block, NC for right-hand sides.  Only those entries are
+ * loaded, all of them before any is stored. */
+INLINE void dense_update(double *T, long ts, const double *A, long as, const double *F, long fs,
+                         long m, long kk, long nc)
 {
     double a[16], f[16], t[16];
     for (long r = 0; r < m; r++)
         for (long k = 0; k < kk; k++)
-            a[r * b + k] = A[r * b + k];
+            a[r * as + k] = A[r * as + k];
     for (long k = 0; k < kk; k++)
         for (long c = 0; c < nc; c++)
-            f[k * b + c] = F[k * b + c];
+            f[k * fs + c] = F[k * fs + c];
     for (long r = 0; r < m; r++)
         for (long c = 0; c < nc; c++)
-            t[r * b + c] = T[r * b + c];
+            t[r * ts + c] = T[r * ts + c];
     for (long r = 0; r < m; r++)
         for (long k = 0; k < kk; k++)
             for (long c = 0; c < nc; c++)
-                t[r * b + c] -= a[r * b + k] * f[k * b + c];
+                t[r * ts + c] -= a[r * as + k] * f[k * fs + c];
     for (long r = 0; r < m; r++)
         for (long c = 0; c < nc; c++)
-            T[r * b + c] = t[r * b + c];
+            T[r * ts + c] = t[r * ts + c];
+}
+
+/* T -= A F for b x b blocks (see dense_update) */
+INLINE void block_update(double *T, const double *A, const double *F, long m, long kk, long nc,
+                         const long b)
+{
+    dense_update(T, b, A, b, F, b, m, kk, nc);
 }
 
 /* R -= A S for the right-hand sides (rows r < m, k < kk, ncol columns) */
 INLINE void rhs_update(double *R, const double *A, const double *S, long m, long kk, long ncol,
                        const long b)
 {
-    double a[16], sv[12], rv[12];
-    for (long r = 0; r < m; r++)
-        for (long k = 0; k < kk; k++)
-            a[r * b + k] = A[r * b + k];
-    for (long k = 0; k < kk; k++)
-        for (long q = 0; q < ncol; q++)
-            sv[k * NC + q] = S[k * NC + q];
-    for (long r = 0; r < m; r++)
-        for (long q = 0; q < ncol; q++)
-            rv[r * NC + q] = R[r * NC + q];
-    for (long r = 0; r < m; r++)
-        for (long k = 0; k < kk; k++)
-            for (long q = 0; q < ncol; q++)
-                rv[r * NC + q] -= a[r * b + k] * sv[k * NC + q];
-    for (long r = 0; r < m; r++)
-        for (long q = 0; q < ncol; q++)
-            R[r * NC + q] = rv[r * NC + q];
+    dense_update(R, NC, A, b, S, NC, m, kk, ncol);
 }
 
 /* R -= A X, each entry's products summed first (rows r < b, columns c < nc of A) */
