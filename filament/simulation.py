@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from .scene import Scene
 
-__all__ = ["check_scene", "simulate"]
+__all__ = ["check_scene", "simulate", "stepper"]
 
 
 def check_scene(scene: Scene) -> None:
@@ -33,3 +33,15 @@ def simulate(scene: Scene, run_dir, progress) -> dict:
     from .engine import simulate as simulate_thread
 
     return simulate_thread(scene, run_dir, progress)
+
+
+def stepper(scene: Scene):
+    """The full model's stepper for ``scene``: :class:`filament.engine.Filament` for one
+    thread, :class:`filament.multi.ThreadSet` for several."""
+    if scene.threads:
+        from .multi import ThreadSet
+
+        return ThreadSet(scene)
+    from .engine import Filament
+
+    return Filament(scene)

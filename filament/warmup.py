@@ -15,7 +15,7 @@ import time
 
 from .bundled import bundled_root, bundled_scenes
 from .scene import load_scene, with_settings
-from .simulation import check_scene
+from .simulation import check_scene, stepper
 
 
 def add_arguments(p) -> None:
@@ -24,17 +24,6 @@ def add_arguments(p) -> None:
     p.add_argument("--all", action="store_true", help="every bundled scene")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scene value before compiling (as for filament run)")
-
-
-def stepper(scene):
-    """The full model's stepper for ``scene``: one thread or several."""
-    if scene.threads:
-        from .multi import ThreadSet
-
-        return ThreadSet(scene)
-    from .engine import Filament
-
-    return Filament(scene)
 
 
 def warm_up(scene) -> float:

@@ -16,6 +16,7 @@ from filament.engine import Filament
 from filament.kernels import layout as KL
 from filament.kernels import step as S
 from filament.kernels.native import step_rows
+from test_banded import _dense  # noqa: E402  (the same block layout as a dense matrix)
 
 ARGS = (150.0, 1e-3, 1.2, 0.8, 1.1e-5, 1.05e-5, 3e-4, 7e-4)   # c0 eta iso anis h_op h_c h_t h_h
 
@@ -92,12 +93,7 @@ def test_the_steps_solve_matches_dense_lu_of_the_system_it_builds(dims, bending,
     if pinned_head:
         wk.ends[KL.E_KIND + 1] = KL.END_PINNED
     blk, rhs = built_rows(f)
-    A = np.zeros((N * b, N * b))
-    for i in range(N):
-        for t in range(5):
-            j = i + t - 2
-            if 0 <= j < N:
-                A[i * b:(i + 1) * b, j * b:(j + 1) * b] = blk[i, t]
+    A = _dense(blk, N)
     want = np.linalg.solve(A, rhs.reshape(N * b, 3)).reshape(N, b, 3)
     wk.blk[...] = np.nan
     wk.rhs[...] = np.nan

@@ -8,7 +8,7 @@ import ast
 import math
 import inspect
 
-from filament.benchmarks.profile import PHASES, SUBPHASES, profile
+from filament.benchmarks.profile import PHASES, profile
 from filament.kernels import step as S
 
 
@@ -17,28 +17,15 @@ def _called_names(fn) -> set[str]:
     return {n.func.id for n in ast.walk(tree) if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)}
 
 
-def _called_by_phase(fn) -> set[str]:
-    """What a phase calls, through the function on arrays that it hands its work to
-    (``assemble`` -> ``_assemble``)."""
-    names = _called_names(fn)
-    for name in list(names):
-        if name.startswith("_") and hasattr(getattr(S, name, None), "py_func"):
-            names |= _called_names(getattr(S, name))
-    return names
-
-
 def test_every_profiled_phase_is_called_by_the_step():
     called = _called_names(S.solve_step) | _called_names(S.commit_step)
     for name in PHASES:
         assert name in called, name
-        subs = SUBPHASES.get(name, ())
-        assert set(subs) <= _called_by_phase(getattr(S, name)), (name, subs)
 
 
 def test_a_small_profile_runs():
     out = profile(64, bending=True, dims=2)
     assert set(PHASES) <= set(out) and out["whole step"] > 0.0
-    assert all(sub in out for subs in SUBPHASES.values() for sub in subs)
     assert all(math.isfinite(v) for v in out.values())
     # every timed phase takes time; only the remainder (the step less its timed phases) may
     # come out negative

@@ -37,12 +37,10 @@ from .speed import bench_scene, best_cpu_seconds, machine
 # the loops below inline the kernels' phases: their cache is stale whenever a kernel is
 drop_stale_caches(kernel_sources() + [Path(__file__).resolve()], owners=[Path(__file__).resolve()])
 
-#: the phases of one step, in the order the step calls them; the sub-phases of the
-#: assembly are timed on their own too (each row is a function the step runs)
+#: the phases of one step, in the order the step calls them
 PHASES = ("extrapolate_with_history", "extrapolate_ends", "drag_coefficients", "geometry",
           "flow_at_shape", "frozen_coefficients", "assemble", "solve_coupled", "peel_speeds",
           "combine", "segment_extremes", "check_new_state", "commit")
-SUBPHASES: dict[str, tuple[str, ...]] = {}
 
 
 # ---- one compiled loop per phase, with the arguments the step gives it; each returns a
@@ -195,13 +193,12 @@ def _per_call(loop, repeats: int) -> float:
 
 
 def profile(nodes: int, *, bending: bool, dims: int) -> dict:
-    """ns per node of each phase (and sub-phase), the whole step and the remainder."""
+    """ns per node of each phase, the whole step and the remainder."""
     f = Filament(bench_scene(nodes, bending=bending, skein=True, dims=dims))
     f.advance(20)
     repeats = max(50, int(2e6 / nodes))
     loops = _phase_loops(f)
-    names = [n for p in PHASES for n in (p,) + SUBPHASES.get(p, ())]
-    out = {name: _per_call(loops[name], repeats) for name in names}
+    out = {name: _per_call(loops[name], repeats) for name in PHASES}
     out["solve_coupled"] -= out["assemble"]
     g = Filament(bench_scene(nodes, bending=bending, skein=True, dims=dims))
     g.advance(20)
@@ -237,8 +234,5 @@ def main(argv=None) -> int:
         print("|---|" + "---:|" * len(args.nodes))
         for name in PHASES + ("remainder", "whole step"):
             print(f"| {name} | " + " | ".join(f"{best[n][name]:.1f}" for n in args.nodes) + " |")
-            for sub in SUBPHASES.get(name, ()):
-                print(f"| - {sub} | " + " | ".join(f"{best[n][sub]:.1f}" for n in args.nodes)
-                      + " |")
         print()
     return 0
