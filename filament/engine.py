@@ -27,6 +27,7 @@ from .kernels import step as K
 from .kernels.derivatives import shape_derivatives
 from .kernels.nonlocal_sbt import REGULARISATION
 from .laws import skein_radius
+from . import regrid as RG
 from .scene import Scene, SceneError
 
 __all__ = ["Filament", "check_scene", "simulate", "initial_centreline"]
@@ -38,6 +39,15 @@ _END_CODES = {"free": KL.END_FREE, "pinned": KL.END_PINNED}
 DT_FLOOR = 1e-14
 
 _QUANTITY = {KL.BAD_TENSION: "tension", KL.BAD_PEEL: "peel speed", KL.BAD_POSITION: "position"}
+#: the largest length error of a run that may still be reported as done: above it the
+#: run's status is ``unresolved``
+MAX_RESOLVED_LENGTH_ERROR = 1e-3
+#: a status of the stepper beyond the kernel's: the nodes no longer resolve the shape
+ST_UNRESOLVED = -1
+#: numerics.max_nodes when not given (or numerics.nodes, if more)
+DEFAULT_MAX_NODES = 65536
+#: the exit status of a run that stopped with each status (0 for the others)
+EXIT_STATUS = {"blowup": 3, "ill-posed": 4, "singular": 3, "unresolved": 1}
 
 
 def _end_code(end) -> int:
@@ -182,6 +192,15 @@ class Filament:
         if self.nonlocal_sbt:
             par[KL.P_NONLOCAL] = 1.0
             par[KL.P_NL_REG] = REGULARISATION * th.radius
+        self.max_turn = nm.max_turn
+        self.max_spacing = nm.max_spacing if nm.max_spacing is not None else RG.default_max_spacing(
+            th.bending_modulus, scene.fluid.viscosity,
+            self.flow.strain_rate_scale(initial_centreline(scene, N, 3), scene.run.t_end))
+        self.max_nodes = nm.max_nodes if nm.max_nodes is not None else max(DEFAULT_MAX_NODES, N)
+        self.refine = nm.refine
+        self.nodes_min = N
+        self.others = False   # the other threads' scratch in the workspace (filament.multi)
+        RG.set_limits(par, self.max_turn, self.max_spacing, N, self.refine, N, self.max_nodes)
         self.par = par
         self.sigma = sigma_grid(N)
         self.model = KL.Model(par=par, fam=int(fam), fpar=np.ascontiguousarray(fpar, float),
@@ -195,6 +214,10 @@ class Filament:
         diag[KL.D_T50] = np.nan
         diag[KL.D_TDEP0] = np.nan
         diag[KL.D_TDEP0 + 1] = np.nan
+        diag[KL.D_NODES_MIN] = N
+        diag[KL.D_NODES_MAX] = N
+        diag[KL.D_TURN], diag[KL.D_TURNNODE] = RG.largest_turn(X, with_node=True)
+        diag[KL.D_MAXTURN] = diag[KL.D_TURN]
         if scene.skein_ends() and th.length >= 0.5 * scene.max_length:
             diag[KL.D_T50] = 0.0   # half the thread is out from the start
         sc = np.zeros(KL.N_SC)
@@ -212,6 +235,118 @@ class Filament:
         self.status = "running"
         self.message = ""
         self.birth = [(0.0, 0.0, th.length)]  # (t, s_tail, s_head) for material age
+        self._pending_regrid = bool(self.refine and RG.new_node_count(
+            N, float(diag[KL.D_TURN]), th.length / (N - 1), self.max_turn, self.max_spacing,
+            self.nodes_min, self.max_nodes) != N) or diag[KL.D_TURN] > self.max_turn
+
+    # ---- the grid -------------------------------------------------------------------
+    def regrid(self, nodes: int) -> None:
+        """Move the thread to ``nodes`` nodes (:func:`filament.regrid.redraw`): the run
+        goes on from the same state, its length kept to round-off."""
+        nodes = int(nodes)
+        if nodes == self.nodes:
+            return
+        self.state, self._work = RG.redraw(self.state, self._work, self.par, nodes,
+                                           nonlocal_sbt=self.nonlocal_sbt, others=self.others)
+        self._set_grid(nodes)
+        diag = self.state.diag
+        diag[KL.D_REGRIDS] += 1.0
+        diag[KL.D_NODES_MIN] = min(diag[KL.D_NODES_MIN], nodes)
+        diag[KL.D_NODES_MAX] = max(diag[KL.D_NODES_MAX], nodes)
+        diag[KL.D_TURN], diag[KL.D_TURNNODE] = RG.largest_turn(self.state.X, with_node=True)
+        if self.steps == 0:
+            diag[KL.D_MAXTURN] = diag[KL.D_TURN]   # the starting shape, as the run draws it
+
+    def resolution_problem(self) -> str:
+        """Why the run so far is not resolved ('' when it is): a length error above
+        MAX_RESOLVED_LENGTH_ERROR, or an accepted shape that turned by more than
+        numerics.max_turn."""
+        if self.status == "unresolved":
+            return self.message
+        err = self.max_length_error
+        if err > MAX_RESOLVED_LENGTH_ERROR:
+            return (f"the thread's length error reached {err:.3g} (at most "
+                    f"{MAX_RESOLVED_LENGTH_ERROR:g} for a resolved run) by t = {self.t:.6g} s; "
+                    "a smaller numerics.dt (or numerics.rtol) keeps it")
+        turn = float(self.diag[KL.D_MAXTURN])
+        if turn > self.max_turn * (1.0 + 1e-9):
+            return (f"a shape turned by {turn:.3g} rad between neighbouring segments, above "
+                    f"numerics.max_turn = {self.max_turn:g}, by t = {self.t:.6g} s; "
+                    + ("set numerics.refine = true" if not self.refine else
+                       "raise numerics.max_nodes"))
+        return ""
+
+    @property
+    def resolution_summary(self) -> dict:
+        diag = self.diag
+        return {"nodes_min": int(diag[KL.D_NODES_MIN]), "nodes_max": int(diag[KL.D_NODES_MAX]),
+                "max_turn_angle": float(diag[KL.D_MAXTURN]), "regrids": int(diag[KL.D_REGRIDS]),
+                "max_turn": self.max_turn,
+                "max_spacing": self.max_spacing if self.max_spacing > 0.0 else None}
+
+    def _set_grid(self, nodes: int) -> None:
+        self.nodes = nodes
+        self.sigma = sigma_grid(nodes)
+        self.model = self.model._replace(sigma=self.sigma)
+        RG.set_limits(self.par, self.max_turn, self.max_spacing, self.nodes_min, self.refine,
+                      nodes, self.max_nodes)
+
+    def _redraw_for(self, rejected: bool) -> bool:
+        """The grid the monitor asked for (after the kernel's ST_REGRID, or before the
+        first step); False when the shape needs more nodes than it may have (the status
+        is then ``unresolved``, the state the last good one)."""
+        self._pending_regrid = False
+        diag = self.state.diag
+        turn = float(diag[KL.D_BADVAL] if rejected else diag[KL.D_TURN])
+        bad_node = int(diag[KL.D_BADNODE] if rejected else diag[KL.D_TURNNODE])
+        diag[KL.D_BADVAL] = 0.0   # read: a later request is not taken for a refused step
+        rejected = rejected or turn > self.max_turn
+        new = self.nodes
+        if self.refine:
+            new = RG.new_node_count(self.nodes, turn, self.length / (self.nodes - 1),
+                                    self.max_turn, self.max_spacing, self.nodes_min,
+                                    self.max_nodes, rejected=rejected)
+        if rejected and new <= self.nodes:
+            self._unresolved(turn, bad_node)
+            return False
+        self.regrid(new)
+        return True
+
+    def _unresolved(self, turn: float, node: int) -> None:
+        self.status = "unresolved"
+        where = f"node {node} of {self.nodes} (sigma = {node / (self.nodes - 1):.3f})"
+        if not self.refine:
+            fix = "set numerics.refine = true (or raise numerics.max_turn)"
+        else:
+            fix = (f"the thread has numerics.max_nodes = {self.max_nodes} nodes; raise "
+                   "numerics.max_nodes")
+        self.message = (f"the nodes no longer resolve the shape at t = {self.t:.6g} s: it turns "
+                        f"by {turn:.3g} rad between neighbouring segments at {where}, above "
+                        f"numerics.max_turn = {self.max_turn:g}; {fix}; last good state kept")
+
+    def _drive(self, call, steps: int | None) -> int:
+        """Run a kernel call ``call(max_steps) -> (status, taken)`` to its end, redrawing
+        the grid whenever it asks (ST_REGRID) and going on; ``steps``: how many steps in
+        all (None: the call's own stop).  Returns the last status, or ST_UNRESOLVED."""
+        if self._pending_regrid and not self._redraw_for(rejected=False):
+            return ST_UNRESOLVED
+        left = steps
+        while True:
+            st, done = call(int(left) if left is not None else 1 << 62)
+            if left is not None:
+                left -= done
+            if st != KL.ST_REGRID:
+                return st
+            if not self._redraw_for(rejected=self._step_refused()):
+                return ST_UNRESOLVED
+            if left is not None and left <= 0:
+                return KL.ST_OK
+
+    def _step_refused(self) -> bool:
+        """Whether the kernel's ST_REGRID refused a step (its shape turned too far),
+        rather than asked for a grid after an accepted one."""
+        diag = self.state.diag
+        return bool(diag[KL.D_BADVAL] > self.max_turn and diag[KL.D_BADVAL] != diag[KL.D_TURN])
 
     # ---- stepping -------------------------------------------------------------------
     def advance(self, steps: int) -> str:
@@ -224,13 +359,14 @@ class Filament:
             raise RuntimeError(f"cannot step a filament whose status is {self.status!r}")
         if self.adaptive:
             before = self.steps
-            st = self._start_adaptive()
+            st = self._drive(lambda n: (self._start_adaptive(), 0), 0)
             taken = self.steps - before
             if st == KL.ST_OK and taken < steps:
-                st, done = KC.advance_adaptive(np.inf, int(steps) - taken, self.model, self.state,
-                                               self._work)
+                st = self._drive(lambda n: KC.advance_adaptive(np.inf, n, self.model, self.state,
+                                                               self._work), int(steps) - taken)
         else:
-            st, done = K.advance(np.inf, int(steps), self.model, self.state, self._work)
+            st = self._drive(lambda n: K.advance(np.inf, n, self.model, self.state, self._work),
+                             int(steps))
         return self._after(st)
 
     def warm_up(self) -> None:
@@ -276,12 +412,13 @@ class Filament:
         if self.status not in ("running",):
             raise RuntimeError(f"cannot step a filament whose status is {self.status!r}")
         if self.adaptive:
-            st = self._start_adaptive()
+            st = self._drive(lambda n: (self._start_adaptive(), 0), 0)
             if st == KL.ST_OK and self.t < t_stop:
-                st, done = KC.advance_adaptive(float(t_stop), int(max_steps), self.model,
-                                               self.state, self._work)
+                st = self._drive(lambda n: KC.advance_adaptive(float(t_stop), n, self.model,
+                                                               self.state, self._work), int(max_steps))
         else:
-            st, done = K.advance(float(t_stop), int(max_steps), self.model, self.state, self._work)
+            st = self._drive(lambda n: K.advance(float(t_stop), n, self.model, self.state,
+                                                 self._work), int(max_steps))
         return self._after(st)
 
     def at(self, t: float) -> "Filament":
@@ -339,6 +476,8 @@ class Filament:
             return "running"
         if st == KL.ST_DEPLETED:
             return "depleted"
+        if st == ST_UNRESOLVED:
+            return self.status
         self._fail(st)
         return self.status
 
@@ -579,6 +718,7 @@ class Filament:
             "max_curvature": float(curv.max()),
             "bending_energy": bend,
             "min_tension": float(T.min()), "max_tension": float(T.max()),
+            "nodes": self.nodes, "max_turn_angle": float(self.diag[KL.D_TURN]),
         })
         for e, name in enumerate(self.end_names):
             node = 0 if e == 0 else -1
@@ -636,10 +776,18 @@ class Filament:
         return out
 
     def load_state_dict(self, state: dict) -> None:
+        nodes = int(np.asarray(state["X"]).shape[0])
+        if nodes != self.nodes:
+            # a state saved on another grid (a regridded run): arrays of its size
+            N, d = np.asarray(state["X"]).shape
+            self.state = KL.State(**{k: np.array(state[k], copy=True) for k in KL.STATE_FIELDS})
+            self._work = KL.allocate_work(N, d, nonlocal_sbt=self.nonlocal_sbt, others=self.others)
+            self._set_grid(nodes)
         for k in KL.STATE_FIELDS:
             getattr(self.state, k)[...] = np.asarray(state[k])
         for k in self._WORK_STATE:
             getattr(self._work, k)[...] = state["work_" + k]
+        self._pending_regrid = False
         self.birth = [tuple(r) for r in np.asarray(state["birth"]).tolist()]
         self.status = "running"
 
@@ -738,7 +886,7 @@ def _simulate(fil: "Filament", scene: Scene, run_dir, progress) -> dict:
         target = min(nxt)
         status = fil.advance(target - s)
         s = fil.steps
-        if status in ("blowup", "ill-posed", "singular"):
+        if status in ("blowup", "ill-posed", "singular", "unresolved"):
             stop_reason = fil.message
             row()
             write_frame()
@@ -764,12 +912,17 @@ def _simulate(fil: "Filament", scene: Scene, run_dir, progress) -> dict:
     history.close()
     if frames is not None:
         frames.close()
-    exit_status = {"blowup": 3, "ill-posed": 4, "singular": 3}.get(status, 0)
+    exit_status = EXIT_STATUS.get(status, 0)
     if not stop_reason:
         # a resumed run that had already finished says why it stopped as it did
         stop_reason = "all skeins depleted" if scene.run.stop == "depleted" and fil.all_depleted \
             else "reached run.t_end"
+    problem = fil.resolution_problem()
+    if problem and not exit_status:
+        # a run is reported as done only when it was resolved
+        status, exit_status, stop_reason = "unresolved", EXIT_STATUS["unresolved"], problem
     return {
+        **fil.resolution_summary, "resolved": not problem,
         "t_dep": fil.t_dep, "t50": fil.t50, "L_final": fil.length, "Lmax": scene.max_length,
         "depleted": fil.all_depleted, "steps": fil.steps,
         "max_length_error": fil.max_length_error, "effects": fil.effects,
@@ -852,7 +1005,7 @@ def _run_adaptive(fil, scene, run_dir, progress, history, frames, write_frame, r
             emit(nxt, kinds)
         if row_dt <= 0:
             history.write(real.diagnostics().values())
-        if status in ("blowup", "ill-posed", "singular"):
+        if status in ("blowup", "ill-posed", "singular", "unresolved"):
             reason = real.message
             history.write(real.diagnostics().values())
             if frames is not None:

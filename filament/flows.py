@@ -153,6 +153,28 @@ class FlowField:
         return (u[:, :d].reshape(shape),
                 jac[:, :d, :d].reshape(shape[:-1] + (d, d)))
 
+    def strain_rate_scale(self, points, t_end: float) -> float:
+        """The largest strain rate the flow applies (1/s): the largest eigenvalue
+        magnitude of the symmetric part of grad u -- everywhere for a linear flow, the
+        cells' corner rate U k for the cellular flow, at ``points`` (the thread's nodes)
+        for the others -- times the largest time factor over [0, t_end]."""
+        f = self.flow
+        if self.family == AFFINE:
+            grads = self.params[6:15].reshape(1, 3, 3)
+        elif self.family == CELLULAR:
+            grads = np.array([[[f.speed * f.wavenumber, 0.0, 0.0], [0.0, -f.speed * f.wavenumber, 0.0],
+                               [0.0, 0.0, 0.0]]])
+        else:
+            pts = np.asarray(points, float)
+            grads = np.zeros((len(pts), 3, 3))
+            d = pts.shape[1]
+            grads[:, :d, :d] = self.gradient(pts)
+        sym = 0.5 * (grads + np.swapaxes(grads, 1, 2))
+        rate = float(np.abs(np.linalg.eigvalsh(sym)).max()) if len(sym) else 0.0
+        if self.time_dependent:
+            rate *= float(np.abs(self.time_factor(np.linspace(0.0, t_end, 2001))).max())
+        return rate
+
     # ---- 1-D views used by the reduced models ---------------------------------------
     def suction_speed(self, xi) -> np.ndarray:
         """Speed into the mouth at distance ``xi`` (m) from it along ``direction`` (steady)."""

@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from .engine import Filament, next_after
+from .engine import EXIT_STATUS, ST_UNRESOLVED, Filament, next_after
 from .kernels import control as KC
 from .kernels import layout as KL
 from .kernels import threads as KT
@@ -29,7 +29,7 @@ from .scene import Scene, SceneError
 
 __all__ = ["ThreadSet", "simulate", "check_scene"]
 
-_FAILED = ("blowup", "ill-posed", "singular")
+_FAILED = ("blowup", "ill-posed", "singular", "unresolved")
 
 
 def check_scene(scene: Scene) -> None:
@@ -66,6 +66,7 @@ class ThreadSet:
         if self.interacting:
             for fil in self.threads:
                 N, d = fil.state.X.shape
+                fil.others = True
                 fil._work = KL.allocate_work(N, d, nonlocal_sbt=fil.nonlocal_sbt, others=True)
                 fil.par[KL.P_OTHERS] = 1.0
         self.adaptive = self.threads[0].adaptive
@@ -106,32 +107,78 @@ class ThreadSet:
         self._check_running()
         if self.adaptive:
             before = self.steps
-            st, k = self._start_adaptive()
+            st, k = self._drive(self._start_call, 0)
             taken = self.steps - before
             if st == KL.ST_OK and taken < steps:
-                st, _, k = KT.advance_adaptive_threads(np.inf, int(steps) - taken, *self._args(),
-                                                       self._status, self.interacting)
+                st, k = self._drive(lambda n: KT.advance_adaptive_threads(
+                    np.inf, n, *self._args(), self._status, self.interacting), int(steps) - taken)
         elif self.interacting:
-            st, _, k = KT.advance_interacting_threads(np.inf, int(steps), *self._args(),
-                                                      self.freeze, self._status)
+            st, k = self._drive(lambda n: KT.advance_interacting_threads(
+                np.inf, n, *self._args(), self.freeze, self._status), int(steps))
         else:
-            st, _, k = KT.advance_threads(np.inf, int(steps), *self._args(), self.freeze)
+            # each thread to the same grid time (a thread whose grid was redrawn on the
+            # way catches up with the others)
+            t_goal = self.t + int(steps) * self.dt
+            st, k = self._drive(lambda n: KT.advance_threads(t_goal, 1 << 62, *self._args(),
+                                                             self.freeze), None)
         return self._after(st, k)
+
+    # ---- the grids ------------------------------------------------------------------
+    def _replace(self, k: int) -> None:
+        fil = self.threads[k]
+        KT.replace_thread(self.models, self.states, self.works, k, fil.model, fil.state, fil._work)
+
+    def _drive(self, call, steps):
+        """As :meth:`filament.engine.Filament._drive` for the threads: every thread whose
+        monitor asks gets its new grid, and the call goes on.  Returns (status, thread)."""
+        from .kernels.step import regrid_wanted
+
+        for j, fil in enumerate(self.threads):
+            if fil._pending_regrid and self.running[j]:
+                if not fil._redraw_for(rejected=False):
+                    return ST_UNRESOLVED, j
+                self._replace(j)
+        left = steps
+        while True:
+            st, done, k = call(int(left) if left is not None else 1 << 62)
+            if not self.adaptive and not self.interacting:
+                self._sync_clock()
+            if left is not None:
+                left -= done
+            if st != KL.ST_REGRID:
+                return st, k
+            for j, fil in enumerate(self.threads):
+                if not self.running[j]:
+                    continue
+                refused = j == k and fil._step_refused()
+                if refused or regrid_wanted(fil.par, fil.state):
+                    if not fil._redraw_for(rejected=refused):
+                        return ST_UNRESOLVED, j
+                    self._replace(j)
+            if left is not None and left <= 0:
+                return KL.ST_OK, -1
+
+    def _sync_clock(self) -> None:
+        """The shared clock of threads stepped in turn: the furthest thread's time."""
+        ahead = [f for j, f in enumerate(self.threads) if self.running[j]] or self.threads
+        lead = max(ahead, key=lambda f: f.t)
+        self.clock[KT.C_T] = lead.t
+        self.clock[KT.C_STEPS] = lead.steps
 
     def advance_to(self, t_stop: float, max_steps: int = 1 << 62) -> str:
         """Step until ``t >= t_stop`` (error control: the last step may pass it), or an event."""
         self._check_running()
         if self.adaptive:
-            st, k = self._start_adaptive()
+            st, k = self._drive(self._start_call, 0)
             if st == KL.ST_OK and self.t < t_stop:
-                st, _, k = KT.advance_adaptive_threads(float(t_stop), int(max_steps), *self._args(),
-                                                       self._status, self.interacting)
+                st, k = self._drive(lambda n: KT.advance_adaptive_threads(
+                    float(t_stop), n, *self._args(), self._status, self.interacting), int(max_steps))
         elif self.interacting:
-            st, _, k = KT.advance_interacting_threads(float(t_stop), int(max_steps), *self._args(),
-                                                      self.freeze, self._status)
+            st, k = self._drive(lambda n: KT.advance_interacting_threads(
+                float(t_stop), n, *self._args(), self.freeze, self._status), int(max_steps))
         else:
-            st, _, k = KT.advance_threads(float(t_stop), int(max_steps), *self._args(),
-                                          self.freeze)
+            st, k = self._drive(lambda n: KT.advance_threads(float(t_stop), n, *self._args(),
+                                                             self.freeze), int(max_steps))
         return self._after(st, k)
 
     def warm_up(self) -> None:
@@ -151,6 +198,10 @@ class ThreadSet:
     def _check_running(self):
         if self.status != "running":
             raise RuntimeError(f"cannot step threads whose status is {self.status!r}")
+
+    def _start_call(self, _steps: int) -> tuple[int, int, int]:
+        st, k = self._start_adaptive()
+        return st, 0, k
 
     def _start_adaptive(self) -> tuple[int, int]:
         """The first two steps of an error-controlled run, for all threads at once, judged
@@ -190,7 +241,8 @@ class ThreadSet:
         if st == KL.ST_DEPLETED:
             return "depleted"
         fil = self.threads[k]
-        fil._fail(st)
+        if st != ST_UNRESOLVED:
+            fil._fail(st)
         self.status = fil.status
         self.failed_thread = k
         self.message = f"thread {self.names[k]!r} (threads[{k}]): {fil.message}"
@@ -244,6 +296,7 @@ class ThreadSet:
             prefix = f"{k}/"
             fil.load_state_dict({key[len(prefix):]: v for key, v in state.items()
                                  if key.startswith(prefix) and key != f"{k}/spheres"})
+            self._replace(k)   # its arrays may be new (another node count)
             if self.interacting:
                 fil._work.ot_sph[...] = state[f"{k}/spheres"]
         # the events up to this state count as reported
@@ -268,7 +321,7 @@ class ThreadSet:
             "explicit_peel_steps": int(fil.diag[KL.D_EXPLICIT]),
             "max_constraint_defect": float(fil.diag[KL.D_DEFECT]),
             "min_tension": float(fil.diag[KL.D_MINT]) if math.isfinite(fil.diag[KL.D_MINT]) else None,
-            "effects": fil.effects,
+            "effects": fil.effects, **fil.resolution_summary,
         }
 
 
@@ -367,14 +420,31 @@ def _simulate(ts: ThreadSet, scene: Scene, run_dir, progress) -> dict:
     history.close()
     if frames is not None:
         frames.close()
-    exit_status = {"blowup": 3, "ill-posed": 4, "singular": 3}.get(status, 0)
+    exit_status = EXIT_STATUS.get(status, 0)
     per = {name: ts.thread_summary(k) for k, name in enumerate(ts.names)}
     if ts.failed_thread is not None:
         per[ts.names[ts.failed_thread]]["status"] = status
+    problems = {}
     for k, name in enumerate(ts.names):
         per[name].setdefault("status", "completed")
+        problem = ts.threads[k].resolution_problem()
+        per[name]["resolved"] = not problem
+        if problem:
+            problems[k] = problem
+            if per[name]["status"] == "completed":
+                per[name]["status"] = "unresolved"
+    if problems and not exit_status:
+        # a run is reported as done only when every thread was resolved
+        k = min(problems)
+        status, exit_status = "unresolved", EXIT_STATUS["unresolved"]
+        reason = f"thread {ts.names[k]!r} (threads[{k}]): {problems[k]}"
+    res = [ts.threads[k].resolution_summary for k in range(len(ts))]
     sc = ts.clock
     return {
+        "resolved": not problems, "nodes_min": min(r["nodes_min"] for r in res),
+        "nodes_max": max(r["nodes_max"] for r in res),
+        "max_turn_angle": max(r["max_turn_angle"] for r in res),
+        "regrids": sum(r["regrids"] for r in res), "max_turn": res[0]["max_turn"],
         "t_dep": _latest([p["t_dep"] for p in per.values()]),
         "t50": _latest([p["t50"] for p in per.values()]),
         "L_final": float(sum(p["L_final"] for p in per.values())),

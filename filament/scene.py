@@ -399,6 +399,20 @@ class Numerics:
                                      doc="solve in 2 or 3 dimensions")
     checkpoint_every: float = setting(0.0, "number", lo=0.0, unit="s",
                                       doc="simulated time between checkpoints (0: 10 frames, or t_end / 20)")
+    max_turn: float = setting(0.1, "number", lo=0.0, hi=math.pi, lo_open=True, hi_open=True, unit="rad",
+                              doc="largest angle between neighbouring segments a shape may turn by; "
+                                  "more nodes where it would be exceeded (the full model)")
+    max_spacing: float | None = setting(None, "number", lo=0.0, unit="m",
+                                        default_text="the bending length (E / (mu gamma))^(1/4), "
+                                                     "gamma the flow's largest strain rate; none "
+                                                     "without bending or strain",
+                                        doc="largest node spacing; 0: no limit")
+    max_nodes: int | None = setting(None, "integer", lo=8, hi=10_000_000, unit="1",
+                                    default_text="65536, or numerics.nodes if more",
+                                    doc="most nodes a thread may have (at least numerics.nodes)")
+    refine: bool = setting(True, "boolean",
+                           doc="add and remove nodes as the thread grows and bends; without, a "
+                               "shape the nodes do not resolve stops the run (status unresolved)")
 
 
 @dataclass(frozen=True)
@@ -1322,6 +1336,9 @@ def _check_consistency(scene: Scene, thread_entry: bool = False) -> None:
                                                f"{'head' if name == 'tail' else 'tail'} ({gap:g} m), "
                                                f"got {e.radius:g}")
     nm = scene.numerics
+    if nm.max_nodes is not None and nm.max_nodes < nm.nodes:
+        raise SceneError("numerics.max_nodes", f"must be at least numerics.nodes ({nm.nodes}), "
+                                               f"got {nm.max_nodes}")
     if nm.dt_max is not None and nm.dt_min > nm.dt_max:
         raise SceneError("numerics.dt_min", f"must not exceed numerics.dt_max ({nm.dt_max:g} s), "
                                             f"got {nm.dt_min:g}")

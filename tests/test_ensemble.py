@@ -91,7 +91,11 @@ def test_serial_equals_processes_and_frames_only_when_asked(tmp_path):
     run_ensemble(scene, spec, tmp_path / "two", model="filament", jobs=2, batch=2)
     serial = read_csv(tmp_path / "serial" / "ensemble.csv")
     assert serial == read_csv(tmp_path / "two" / "ensemble.csv")
-    assert len(serial) == 12 and all(r["status"] in ("depleted", "t_end") for r in serial)
+    # every member done, or stopped as unresolved where its length error exceeded 1e-3
+    assert len(serial) == 12 and all(
+        r["status"] in ("depleted", "t_end")
+        or (r["status"].startswith("unresolved: the thread's length error")
+            and float(r["max_length_error"]) > 1e-3) for r in serial)
     names = sorted(p.name for p in (tmp_path / "serial").iterdir())
     assert names == sorted([MARKER, "ensemble.csv", "ensemble.json", "ensemble_spec.json", "members.jsonl",
                             "t50_cdf.png", "t50_vs_input.png", "unravelled.png"])

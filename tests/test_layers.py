@@ -18,7 +18,8 @@ PACKAGE = Path(filament.__file__).resolve().parent
 #: bottom to top; a name ending in ".*" takes the package and everything in it
 LAYERS = [
     ("base", ["filament.version", "filament.errors", "filament.laws", "filament.grid",
-              "filament.analytic", "filament.centreline_file", "filament.kernels.*"]),
+              "filament.analytic", "filament.centreline_file", "filament.kernels.*",
+              "filament.regrid"]),
     ("scene", ["filament.bundled", "filament.scene", "filament.flows"]),
     ("writers", ["filament.output.*", "filament.runs", "filament.progress"]),
     ("models", ["filament.reduced.*", "filament.engine", "filament.multi", "filament.simulation"]),

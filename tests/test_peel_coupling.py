@@ -52,6 +52,9 @@ t_end = 0.1
 [numerics]
 nodes = 16
 dt = 1.0e-4
+# a probe of the peel coupling on a coarse grid, not a resolved coil: the grid stays
+refine = false
+max_turn = 3.0
 [output]
 every = 0.0
 '''

@@ -532,13 +532,17 @@ def test_error_control_stops_at_its_floor_with_advice(tmp_path, capsys):
     """A skein of the time-periodic cellular flow whose long thread folds back against it at
     the grid scale (docs/mixing.md, member 3): with error control and no numerics.dt_min the
     controller asks for ever smaller steps there.  It stops at the floor, 1e-14 of run.t_end,
-    with exit 3 and advice, instead of driving dt to 1e-84 s into a singular solve."""
+    with exit 3 and advice, instead of driving dt to 1e-84 s into a singular solve (the
+    grid held at its 128 nodes, the turn limit out of the way)."""
     from filament.cli import main
 
     out = tmp_path / "fold"
     rc = main(["run", str(REPO / "scenarios" / "mixing" / "cellular_periodic.toml"),
                "--set", "thread.head_at=[0.0057062,0.0426682,0]", "--set", "thread.angle=3.46246",
                "--set", "numerics.rtol=1e-4", "--set", "output.frames=false",
+               # on its own 128 nodes (with refinement, the grid follows the fold until
+               # numerics.max_nodes and the run stops unresolved; docs/resolution.md)
+               "--set", "numerics.refine=false", "--set", "numerics.max_turn=3.0",
                "--out", str(out), "--quiet"])
     err = capsys.readouterr().err
     summary = json.loads((out / "summary.json").read_text())

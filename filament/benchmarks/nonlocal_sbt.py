@@ -29,7 +29,10 @@ T_READ = 1.0e-4
 def curved_scene(nodes, dt, nonlocal_sbt, path=CURVED):
     from ..scene import load_scene, with_settings
 
+    # a convergence study in N: the grid is the one asked for (refinement off, the monitor's
+    # turn limit out of the way)
     return with_settings(load_scene(path), {"numerics.nodes": nodes, "numerics.dt": dt,
+                                            "numerics.refine": False, "numerics.max_turn": 3.0,
                                             "hydrodynamics.nonlocal": nonlocal_sbt,
                                             "run.stop": "t_end", "run.t_end": T_READ})
 

@@ -30,11 +30,11 @@ from numba import njit
 from .layout import (P_ATOL, P_DT, P_DTMAX, P_DTMIN, P_M, P_NONLOCAL, P_RTOL, P_STORED,
                      S_DTHI, S_DTLO,
                      S_DTNEXT, S_DTPREV, S_DTPREV2, S_ERRPREV, S_LIMIT, S_REJECTED, S_STEPS,
-                     S_T, ST_BLOWUP, ST_DEPLETED, ST_OK)
+                     S_T, ST_BLOWUP, ST_DEPLETED, ST_OK, ST_REGRID)
 from .skein import depletion_power, is_skein
 from .layout import E_HNEW, E_LNEXT
 from .nonlocal_flow import step_ratio_limit
-from .step import commit_step, solve_step
+from .step import commit_step, regrid_wanted, solve_step
 
 #: the local tolerance per step is about rtol / GLOBAL_MARGIN (:func:`local_tolerance`):
 #: local errors add up over the hundreds of steps of a run, and this margin keeps the
@@ -152,6 +152,8 @@ def advance_adaptive(t_stop, max_steps, model, st, wk):
         dt = min(max(dt, par[P_DTMIN]), par[P_DTMAX])
         par[P_DT] = dt
         status = solve_step(model, st, wk)
+        if status == ST_REGRID:
+            return status, done   # the nodes do not resolve the new shape: a new grid first
         if status != ST_OK and status != ST_DEPLETED:
             if dt <= par[P_DTMIN]:
                 return status, done
@@ -188,4 +190,6 @@ def advance_adaptive(t_stop, max_steps, model, st, wk):
         sc[S_DTNEXT] = min(max(dt * fac, par[P_DTMIN]), par[P_DTMAX])
         if status == ST_DEPLETED:
             return status, done
+        if regrid_wanted(par, st):
+            return ST_REGRID, done
     return ST_OK, done

@@ -114,6 +114,47 @@ def segment_extremes(X):
     return smin, smax
 
 
+@njit(cache=True, error_model="numpy")
+def largest_turn(X):
+    """The largest angle (rad) between neighbouring segments of a polyline, and the node
+    where it turns by it (0 and 0 for fewer than three nodes).
+
+    The node is found by the smallest cosine ``a.b / (|a| |b|)`` (one square root a
+    node); the angle there is ``atan2(|a x b|, a.b)``, accurate also for small turns."""
+    N, d = X.shape
+    worst = 2.0
+    node = 0
+    for i in range(1, N - 1):
+        dot = 0.0
+        a2 = 0.0
+        b2 = 0.0
+        for k in range(d):
+            a = X[i, k] - X[i - 1, k]
+            b = X[i + 1, k] - X[i, k]
+            dot += a * b
+            a2 += a * a
+            b2 += b * b
+        c = dot / math.sqrt(a2 * b2) if a2 * b2 > 0.0 else -1.0
+        if c < worst:
+            worst = c
+            node = i
+    if node == 0:
+        return 0.0, 0
+    a = X[node] - X[node - 1]
+    b = X[node + 1] - X[node]
+    dot = 0.0
+    for k in range(d):
+        dot += a[k] * b[k]
+    if d == 2:
+        cross = abs(a[0] * b[1] - a[1] * b[0])
+    else:
+        c0 = a[1] * b[2] - a[2] * b[1]
+        c1 = a[2] * b[0] - a[0] * b[2]
+        c2 = a[0] * b[1] - a[1] * b[0]
+        cross = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+    return math.atan2(cross, dot), node
+
+
 @njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
 def _directions(X, seg, tang, inv, d):
     """:func:`directions_and_tangents` for a literal ``d``.  Each normalisation is three

@@ -37,7 +37,13 @@ P_SKEIN_FLOW = 22   # 1: every sphere's disturbance flow acts on the thread (hyd
 P_NONLOCAL = 23  # 1: the nonlocal slender-body operator (hydrodynamics.nonlocal)
 P_NL_REG = 24    # its regularisation length, m (filament.kernels.nonlocal_sbt.REGULARISATION r)
 P_OTHERS = 25    # 1: the other threads' flow (Work.ot_u) is added to the nodes' (kernels/interactions.py)
-N_PAR = 26
+# the resolution monitor (filament.regrid): a new shape turning by more than P_MAX_TURN
+# (rad) between neighbouring segments is not accepted; after an accepted step the grid is
+# redrawn when the turn exceeds P_REFINE_TURN or the spacing P_REFINE_SPACING, or when
+# both are below P_COARSEN_TURN and P_COARSEN_SPACING with more than P_NODES_MIN nodes
+P_MAX_TURN, P_REFINE_TURN, P_COARSEN_TURN = 26, 27, 28
+P_REFINE_SPACING, P_COARSEN_SPACING, P_NODES_MIN = 29, 30, 31
+N_PAR = 32
 
 # --- indices into the state scalars ``State.sc``
 S_T, S_STEPS, S_FIRST, S_SUB = 0, 1, 2, 3   # S_SUB: 1 once sub-stepping to depletion
@@ -54,10 +60,19 @@ N_SC = 12
 D_MAXLENERR, D_MINT, D_MAXT, D_T50, D_TDEP0, D_TDEP1, D_CLAMPS, D_LENERR = 0, 1, 2, 3, 4, 5, 6, 7
 D_BADNODE, D_BADQTY, D_DEFECT, D_BADVAL, D_PIVOT = 8, 9, 10, 11, 12
 D_EXPLICIT = 13     # steps whose peel speed was taken explicitly (no admissible root)
-N_DIAG = 14
+D_TURN = 14         # the largest turn between neighbouring segments of the last accepted shape, rad
+D_MAXTURN = 15      # ... of every accepted shape so far
+D_TURNNODE = 16     # the node of D_TURN
+D_REGRIDS = 17      # grids redrawn so far (filament.regrid)
+D_NODES_MIN, D_NODES_MAX = 18, 19   # the fewest and most nodes the thread has had
+N_DIAG = 20
 
 # --- step status
 ST_OK, ST_DEPLETED, ST_BLOWUP, ST_ILLPOSED, ST_SINGULAR = 0, 1, 2, 3, 4
+#: the grid must be redrawn before the run goes on: the last step was accepted and the
+#: monitor asks for other nodes, or the step was not accepted because its shape turned by
+#: more than P_MAX_TURN (D_BADVAL the turn, D_BADNODE where; the state is the last good one)
+ST_REGRID = 5
 
 # quantities named in a blow-up diagnostic (D_BADQTY)
 BAD_TENSION, BAD_PEEL, BAD_POSITION, BAD_STEP = 1.0, 2.0, 3.0, 4.0
@@ -97,6 +112,8 @@ E_KFREE = 90
 #: the new shape's smallest and largest squared segment length, from solve_step for the
 #: length error that commit_step records
 E_SEGMIN, E_SEGMAX = 92, 93
+#: the new shape's largest turn between neighbouring segments (rad) and its node
+E_TURN, E_TURNNODE = 94, 95
 
 
 #: State fields a checkpoint saves

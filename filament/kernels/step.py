@@ -38,12 +38,15 @@ from numba import njit
 from ..laws import skein_radius, slenderness, sphere_drag, thread_drag
 from .bdf import bdf_coefficients, bdf_update
 from .derivatives import (bdf_history, directions_and_tangents, first_nonfinite,
-                          segment_extremes)
+                          largest_turn, segment_extremes)
 from .ends import (end_row, end_tension_correction, end_tension_weights, free_end_stiffness,
                    is_sphere)
 from .flow import evaluate_flow_on
 from .layout import (BAD_PEEL, BAD_POSITION, BAD_STEP, BAD_TENSION, D_BADNODE, D_BADQTY,
                      D_BADVAL, D_CLAMPS, D_DEFECT, D_EXPLICIT, D_LENERR, D_MAXLENERR, D_MAXT,
+                     D_MAXTURN, D_TURN, D_TURNNODE, E_TURN, E_TURNNODE, P_MAX_TURN,
+                     P_REFINE_TURN, P_COARSEN_TURN, P_REFINE_SPACING, P_COARSEN_SPACING,
+                     P_NODES_MIN, ST_REGRID,
                      D_MINT, D_PIVOT, D_T50, D_TDEP0, END_BEAD, END_FREE, P_ALPHA, P_DT, P_E,
                      P_L0, P_LMAX, P_M, P_MU, P_NEGTOL, P_NONLOCAL, P_ORDER1, P_OTHERS, P_R, P_R0,
                      P_SKEIN_FLOW, P_STORED, S_DTPREV, S_DTPREV2, S_FIRST, S_STEPS, S_SUB, S_T,
@@ -346,9 +349,19 @@ def solve_step(model, st, wk):
     # ---- 6. checks, and what commit_step needs
     status = check_new_state(par, st, wk, eta, h_new, defect)
     if status == ST_OK or status == ST_DEPLETED:
+        turn, node = largest_turn(wk.Xnew)
+        if turn > par[P_MAX_TURN] and st.sc[S_SUB] == 0.0:
+            # the nodes no longer resolve the new shape: not accepted, the grid is redrawn
+            # from the last good state (sub-steps towards a depletion are taken; their
+            # shapes are still monitored by commit)
+            st.diag[D_BADVAL] = turn
+            st.diag[D_BADNODE] = node
+            return ST_REGRID
         hand_to_commit(es, first, eta, h_new, c0, ha, hb, w)
         es[E_SEGMIN] = seg_min
         es[E_SEGMAX] = seg_max
+        es[E_TURN] = turn
+        es[E_TURNNODE] = node
     return status
 
 
@@ -783,6 +796,24 @@ def _commit(par, sigma, X, Xp, Xpp, tau, taup, V_state, Vp, lrem, lremp, lrempp,
     err = relative_length_error(es[E_SEGMIN], es[E_SEGMAX], L_new / (N - 1))
     diag[D_LENERR] = err
     diag[D_MAXLENERR] = max(diag[D_MAXLENERR], err)
+    diag[D_TURN] = es[E_TURN]
+    diag[D_TURNNODE] = es[E_TURNNODE]
+    diag[D_MAXTURN] = max(diag[D_MAXTURN], es[E_TURN])
+
+
+@njit(cache=True, error_model="numpy")
+def regrid_wanted(par, st):
+    """After an accepted step: whether the monitor asks for other nodes -- the shape
+    turns by more than P_REFINE_TURN or the spacing exceeds P_REFINE_SPACING (more nodes),
+    or both are far inside their limits with more than P_NODES_MIN nodes (fewer)."""
+    N = st.X.shape[0]
+    lrem = st.lrem
+    L = par[P_L0] + (par[P_STORED] - lrem[0]) + (par[P_STORED + 1] - lrem[1])
+    h = L / (N - 1)
+    turn = st.diag[D_TURN]
+    if turn > par[P_REFINE_TURN] or h > par[P_REFINE_SPACING]:
+        return True
+    return N > par[P_NODES_MIN] and turn < par[P_COARSEN_TURN] and h < par[P_COARSEN_SPACING]
 
 
 @njit(cache=True, error_model="numpy")
@@ -873,7 +904,8 @@ def advance(t_stop, max_steps, model, st, wk):
     """Step until ``t >= t_stop`` (within dt/2), ``max_steps`` steps, or an event.
 
     Each step is :func:`whole_step`: sub-stepped near a depletion, landing on the
-    grid t = n dt.  Returns (status, steps taken).
+    grid t = n dt.  Returns (status, steps taken); ST_REGRID when the grid is to be
+    redrawn before the next step (:func:`regrid_wanted`, or a step not accepted).
     """
     sc = st.sc
     dt = model.par[P_DT]
@@ -884,4 +916,6 @@ def advance(t_stop, max_steps, model, st, wk):
             done += 1
         if s != ST_OK:
             return s, done
+        if regrid_wanted(model.par, st):
+            return ST_REGRID, done
     return ST_OK, done

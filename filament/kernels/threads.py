@@ -39,10 +39,10 @@ from .interactions import (COUPLING_REFUSE, COUPLING_SETTLE_PASSES, COUPLING_STA
 from .layout import (BAD_INTERACTION, D_BADQTY, D_BADVAL, E_HNEW, END_SKEIN, END_SKEIN_PINNED,
                      P_DT, P_DTMAX, P_DTMIN, P_NONLOCAL,
                      P_SKEIN_FLOW, S_DTNEXT, S_FIRST, S_LIMIT, S_REJECTED, S_STEPS, S_SUB, S_T,
-                     SPH_LATEST, ST_BLOWUP, ST_DEPLETED, ST_OK)
+                     SPH_LATEST, ST_BLOWUP, ST_DEPLETED, ST_OK, ST_REGRID)
 from .nonlocal_flow import step_ratio_limit
-from .step import (SUBSTEPS, commit_step, nears_depletion, skein_left_to_deplete, solve_step,
-                   whole_step)
+from .step import (SUBSTEPS, commit_step, nears_depletion, regrid_wanted, skein_left_to_deplete,
+                   solve_step, whole_step)
 
 # slots of the shared clock (C_SUB: 1 while the interacting threads sub-step together;
 # C_TRIES, C_SOLVES: the steps tried with the threads' flows exchanged so far, sub-steps
@@ -83,6 +83,8 @@ def advance_threads(t_stop, max_steps, models, states, works, running, clock, fr
             s = whole_step(model, st, wk)
             if s == ST_OK or s == ST_DEPLETED:
                 done += 1
+                if s == ST_OK and regrid_wanted(model.par, st):
+                    s = ST_REGRID   # this thread's grid is redrawn before its next step
             if s == ST_DEPLETED:
                 if status == ST_OK:
                     status = ST_DEPLETED
@@ -146,6 +148,8 @@ def advance_adaptive_threads(t_stop, max_steps, models, states, works, running, 
         for k in range(n):
             models[k].par[P_DT] = dt
         failed = solve_all(models, states, works, running, status, interacting, clock)
+        if failed >= 0 and status[failed] == ST_REGRID:
+            return ST_REGRID, done, failed   # a thread's nodes do not resolve its new shape
         if failed >= 0:
             if dt <= dtmin:
                 return status[failed], done, failed
@@ -205,7 +209,19 @@ def advance_adaptive_threads(t_stop, max_steps, models, states, works, running, 
         clock[C_DTNEXT] = min(max(dt * fac, dtmin), dtmax)
         if event:
             return ST_DEPLETED, done, -1
+        k = _regrid_wanted_by(models, states, running)
+        if k >= 0:
+            return ST_REGRID, done, k
     return ST_OK, done, -1
+
+
+@njit(cache=True, error_model="numpy")
+def _regrid_wanted_by(models, states, running):
+    """The first running thread whose monitor asks for other nodes, or -1."""
+    for k in range(len(models)):
+        if running[k] != 0 and regrid_wanted(models[k].par, states[k]):
+            return k
+    return -1
 
 
 @njit(cache=True, error_model="numpy")
@@ -411,6 +427,9 @@ def advance_interacting_threads(t_stop, max_steps, models, states, works, runnin
                     if running[k] != 0 and all_depleted(states[k]):
                         running[k] = 0
             return ST_DEPLETED, done, -1
+        k = _regrid_wanted_by(models, states, running)
+        if k >= 0:
+            return ST_REGRID, done, k
     return ST_OK, done, -1
 
 
@@ -433,3 +452,11 @@ def append_thread(models, states, works, model, state, work):
     models.append(model)
     states.append(state)
     works.append(work)
+
+
+@njit(cache=True)
+def replace_thread(models, states, works, k, model, state, work):
+    """Thread k's arrays replaced by others (a redrawn grid: another node count)."""
+    models[k] = model
+    states[k] = state
+    works[k] = work

@@ -365,7 +365,7 @@ def _filament_member(scene: Scene, times: np.ndarray) -> dict:
     if status == "depleted":  # stopped at depletion: the thread stays at Lmax
         L = [scene.max_length if n > fil.steps else v for n, v in zip(targets, L)]
     return dict(t50=fil.t50, t_dep=fil.t_dep, Lmax=scene.max_length, L=L, status=status,
-                max_length_error=fil.max_length_error)
+                max_length_error=fil.max_length_error, **_resolution(fil))
 
 
 def _adaptive_member(fil, scene: Scene, times: np.ndarray) -> dict:
@@ -389,15 +389,24 @@ def _adaptive_member(fil, scene: Scene, times: np.ndarray) -> dict:
     if status == "depleted":  # stopped at depletion: the thread stays at Lmax
         L = [scene.max_length if t > fil.t else v for t, v in zip(times, L)]
     return dict(t50=fil.t50, t_dep=fil.t_dep, Lmax=scene.max_length, L=L, status=status,
-                max_length_error=fil.max_length_error)
+                max_length_error=fil.max_length_error, **_resolution(fil))
 
 
 def _member_status(fil, status: str) -> str:
+    if status in ("running", "depleted"):
+        problem = fil.resolution_problem()
+        if problem:   # a member is reported as done only when it was resolved
+            return f"unresolved: {problem}"
     if status == "running":
         return "depleted" if fil.all_depleted else "t_end"
     if status != "depleted":
         return f"{status}: {fil.message}"
     return status
+
+
+def _resolution(fil) -> dict:
+    r = fil.resolution_summary
+    return {"nodes_max": r["nodes_max"], "max_turn_angle": r["max_turn_angle"]}
 
 
 def _member_with_files(scene: Scene, times: np.ndarray, frames_dir: str) -> dict:
@@ -411,7 +420,8 @@ def _member_with_files(scene: Scene, times: np.ndarray, frames_dir: str) -> dict
         status = f"{summary.get('status')}: {summary.get('stop_reason', '')}"
     return dict(t50=summary["t50"], t_dep=summary["t_dep"], Lmax=summary["Lmax"],
                 L=[float(v) for v in L], status=status,
-                max_length_error=summary.get("max_length_error"))
+                max_length_error=summary.get("max_length_error"),
+                nodes_max=summary.get("nodes_max"), max_turn_angle=summary.get("max_turn_angle"))
 
 
 def run_batch(scene: Scene, model: str, times, items: list, frames_root: str | None = None) -> list[dict]:
@@ -643,12 +653,14 @@ def _write_csv(path: Path, spec: EnsembleSpec, rows: list[dict]) -> None:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["member"] + spec.columns() + ["t50", "t_dep", "Lmax"] +
-               [_l_column(t) for t in spec.times] + ["status", "max_length_error", "wall_time_s"])
+               [_l_column(t) for t in spec.times] + ["status", "max_length_error", "nodes_max",
+                                                     "max_turn_angle", "wall_time_s"])
     for r in rows:
         drawn = [v for d in spec.draws for v in d.flat(r["settings"][d.key])]
         w.writerow([r["member"]] + [_fmt(v) for v in drawn] +
                    [_fmt(r["t50"]), _fmt(r["t_dep"]), _fmt(r["Lmax"])] + [_fmt(v) for v in r["L"]] +
-                   [r["status"], _fmt(r["max_length_error"]), _fmt(r["wall_time_s"])])
+                   [r["status"], _fmt(r["max_length_error"]), _fmt(r.get("nodes_max")),
+                    _fmt(r.get("max_turn_angle")), _fmt(r["wall_time_s"])])
     write_text_atomic(path, buf.getvalue())
 
 
