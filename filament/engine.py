@@ -309,6 +309,10 @@ class Filament:
         if rejected and new <= self.nodes:
             self._unresolved(turn, bad_node)
             return False
+        if rejected:
+            # the refused shape turned too far for the old count, whatever the next shapes
+            # do: the new grid is kept for a while
+            diag[KL.D_COARSEN_AFTER] = self.steps + RG.HOLD_AFTER_REFUSAL
         self.regrid(new)
         return True
 

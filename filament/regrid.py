@@ -15,7 +15,8 @@ The new node count puts the largest turn and the spacing at ``TARGET`` of their 
 half the nodes, so that a growing thread is redrawn a few times per doubling of its
 length, not at every step.  Where both are below ``COARSEN_AT`` of their limits the grid
 is coarsened to the same target, never below ``numerics.nodes``: the gap between
-``COARSEN_AT`` and ``TARGET`` is the hysteresis.
+``COARSEN_AT`` and ``TARGET`` is the hysteresis, and a grid refined for a step that
+was refused is not coarsened for ``HOLD_AFTER_REFUSAL`` steps.
 
 The refinement is uniform: the whole thread is redrawn with the new count.  The step's
 system stays block-banded with uniform stencils (a local refinement would need
@@ -52,6 +53,9 @@ MIN_GROWTH = 1.5
 MAX_GROWTH = 4.0
 #: a coarsening divides it by at least this
 MIN_SHRINK = 1.5
+#: after a step refused for its turn, the grid is not coarsened for this many steps (the
+#: refused shape needed the nodes, whatever the accepted ones show)
+HOLD_AFTER_REFUSAL = 50
 #: the interpolation's stencil (degree + 1 points)
 STENCIL = 6
 

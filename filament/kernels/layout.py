@@ -65,7 +65,8 @@ D_MAXTURN = 15      # ... of every accepted shape so far
 D_TURNNODE = 16     # the node of D_TURN
 D_REGRIDS = 17      # grids redrawn so far (filament.regrid)
 D_NODES_MIN, D_NODES_MAX = 18, 19   # the fewest and most nodes the thread has had
-N_DIAG = 20
+D_COARSEN_AFTER = 20   # the grid is not coarsened before this step count (after a refused step)
+N_DIAG = 21
 
 # --- step status
 ST_OK, ST_DEPLETED, ST_BLOWUP, ST_ILLPOSED, ST_SINGULAR = 0, 1, 2, 3, 4

@@ -44,7 +44,7 @@ from .ends import (end_row, end_tension_correction, end_tension_weights, free_en
 from .flow import evaluate_flow_on
 from .layout import (BAD_PEEL, BAD_POSITION, BAD_STEP, BAD_TENSION, D_BADNODE, D_BADQTY,
                      D_BADVAL, D_CLAMPS, D_DEFECT, D_EXPLICIT, D_LENERR, D_MAXLENERR, D_MAXT,
-                     D_MAXTURN, D_TURN, D_TURNNODE, E_TURN, E_TURNNODE, P_MAX_TURN,
+                     D_MAXTURN, D_TURN, D_TURNNODE, D_COARSEN_AFTER, E_TURN, E_TURNNODE, P_MAX_TURN,
                      P_REFINE_TURN, P_COARSEN_TURN, P_REFINE_SPACING, P_COARSEN_SPACING,
                      P_NODES_MIN, ST_REGRID,
                      D_MINT, D_PIVOT, D_T50, D_TDEP0, END_BEAD, END_FREE, P_ALPHA, P_DT, P_E,
@@ -813,7 +813,8 @@ def regrid_wanted(par, st):
     turn = st.diag[D_TURN]
     if turn > par[P_REFINE_TURN] or h > par[P_REFINE_SPACING]:
         return True
-    return N > par[P_NODES_MIN] and turn < par[P_COARSEN_TURN] and h < par[P_COARSEN_SPACING]
+    return (N > par[P_NODES_MIN] and turn < par[P_COARSEN_TURN] and h < par[P_COARSEN_SPACING]
+            and st.sc[S_STEPS] >= st.diag[D_COARSEN_AFTER])
 
 
 @njit(cache=True, error_model="numpy")
