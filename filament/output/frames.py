@@ -1,7 +1,7 @@
-"""The frames of a run directory, as listed by its ``frames.pvd``.
+"""The frames of a run directory: those ``frames.pvd`` lists, or those of ``frames.xdmf``.
 
 Shared by the renderer (:mod:`filament.output.render`) and the plots
-(:mod:`filament.output.plots`), which read the same frame files.
+(:mod:`filament.output.plots`), which read the same frames.
 """
 from __future__ import annotations
 
@@ -9,18 +9,46 @@ from pathlib import Path
 
 from .vtk import read_pvd, read_vtm
 
-__all__ = ["load_frames", "read_vtm"]
+__all__ = ["load_frames", "read_vtm", "read_part", "XdmfPart"]
 
 PARTS = {0: "thread", 1: "skeins", 2: "spheres"}
 
 
+class XdmfPart:
+    """The ``thread`` or ``skeins`` part of frame ``index`` of an XDMF series
+    (``frames.xdmf`` + ``frames.h5``), read when :meth:`read` is called."""
+
+    def __init__(self, run: Path, index: int, part: str):
+        self.run, self.index, self.part = Path(run), int(index), part
+
+    def read(self):
+        """The part as a :class:`pyvista.PolyData` (as :func:`filament.load_run` gives it)."""
+        from ..runs import frame_multiblock, read_frame_arrays
+
+        return frame_multiblock(read_frame_arrays(self.run, self.index))[self.part]
+
+    def __repr__(self) -> str:
+        return f"XdmfPart({str(self.run)!r}, {self.index}, {self.part!r})"
+
+
+def read_part(pv, part):
+    """The mesh of one part of a frame: a frame file, or an :class:`XdmfPart`."""
+    return part.read() if isinstance(part, XdmfPart) else pv.read(part)
+
+
 def load_frames(run: Path) -> list[dict]:
-    """One dict per frame, in time order: ``t`` and the files of its parts (``thread``, ``skeins``).
+    """One dict per frame, in time order: ``t`` and the files of its parts (``thread``, ``skeins``;
+    for an XDMF series, :class:`XdmfPart` objects, read with :func:`read_part`).
 
     A run of several threads (one ``.vtm`` per frame): ``thread`` and ``skeins`` are lists,
     one file per thread in the scene's order, and ``names`` the threads' names.
     """
     run = Path(run)
+    if not (run / "frames.pvd").is_file() and (run / "frames.xdmf").is_file():
+        from ..runs import frame_times
+
+        return [{"t": float(t), "thread": XdmfPart(run, i, "thread"), "skeins": XdmfPart(run, i, "skeins")}
+                for i, t in enumerate(frame_times(run))]
     frames: dict[float, dict] = {}
     for e in read_pvd(run / "frames.pvd"):
         path = run / e["file"]

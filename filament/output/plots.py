@@ -87,7 +87,7 @@ def plot_tension(run: Path, path: Path, times: Sequence[float] | None = None, n_
     """Tension along the thread at the frames nearest ``times`` (default: n evenly spread)."""
     import pyvista as pv
 
-    from .frames import load_frames
+    from .frames import load_frames, read_part
 
     frames = load_frames(Path(run))
     if times is None:
@@ -98,7 +98,7 @@ def plot_tension(run: Path, path: Path, times: Sequence[float] | None = None, n_
     plt, fig, ax = _figure()
     cmap = plt.get_cmap("viridis")
     for k, i in enumerate(idx):
-        m = pv.read(frames[i]["thread"])
+        m = read_part(pv, frames[i]["thread"])
         if "tension" not in m.point_data:
             continue
         s = np.asarray(m.point_data["arclength"]) if "arclength" in m.point_data else np.arange(m.n_points)
@@ -124,6 +124,6 @@ def write_plots(run: Path, out: Path, reduced: Path | None = None,
     if (run / "history.csv").is_file():
         made.append(plot_length(run, out / "length.png", reduced))
         made.append(plot_radii(run, out / "radius.png"))
-    if (run / "frames.pvd").is_file():
+    if (run / "frames.pvd").is_file() or (run / "frames.xdmf").is_file():
         made.append(plot_tension(run, out / "tension.png", times))
     return made

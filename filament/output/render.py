@@ -28,13 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .frames import load_frames
+from .frames import load_frames, read_part
 
 __all__ = ["add_arguments", "main", "render_frames", "load_frames"]
 
 
 def add_arguments(p) -> None:
-    p.add_argument("run", help="run directory (holds frames.pvd)")
+    p.add_argument("run", help="run directory (holds frames.pvd or frames.xdmf)")
     p.add_argument("--out", help="output folder (default RUN/render)")
     p.add_argument("--format", choices=("png", "gif", "mp4"), default="png",
                    help="png: one image per frame; gif/mp4: one animation (default png)")
@@ -141,8 +141,8 @@ def fit_view(lo, hi, aspect: float, right: float = 0.97, left: float = FIT_LEFT,
 def _read(pv, files):
     """The meshes of a frame's thread (or skeins) files: one file, or one per thread."""
     if not isinstance(files, (list, tuple)):
-        return [pv.read(files)]
-    return [pv.read(f) for f in files]
+        return [read_part(pv, files)]
+    return [read_part(pv, f) for f in files]
 
 
 def _values(mesh, field: str) -> np.ndarray | None:
@@ -615,8 +615,8 @@ def _point_arrays(frame: dict) -> set:
 
 def main(args) -> int:
     run = Path(args.run)
-    if not (run / "frames.pvd").is_file():
-        return _refuse(f"run: no frames.pvd in {str(run)!r}")
+    if not (run / "frames.pvd").is_file() and not (run / "frames.xdmf").is_file():
+        return _refuse(f"run: no frames.pvd or frames.xdmf in {str(run)!r}")
     if args.every < 1:
         return _refuse("--every: must be >= 1")
     try:
@@ -644,7 +644,8 @@ def main(args) -> int:
         return _refuse("--zoom and --no-zoom: give one")
     frames = load_frames(run)
     if not frames:
-        return _refuse("run: frames.pvd lists no frames")
+        return _refuse(f"run: {'frames.pvd' if (run / 'frames.pvd').is_file() else 'frames.xdmf'} "
+                       "lists no frames")
     names = frames[0].get("names")
     if args.times:
         try:

@@ -1,0 +1,397 @@
+"""Frames whose point count changes from frame to frame, per thread, on every output path.
+
+A thread's node count may change between the frames of one run (re-gridding). The series
+here are written through the writers' own calls, as the engine makes them
+(``open_frame_series(...).write(t, points, point_data, skeins=..., field_data=...)``, one
+thread) and as a scene of several threads does (``ThreadFrameSeries.write(frames)``), with
+20, 37 and 80 points in successive frames, and read back by pyvista, ``load_run``,
+``filament convert``, ``filament render``, Debian's ParaView (pvpython) and
+viz/paraview_render.py (pvbatch).
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import filament
+from filament.cli import main as cli
+from filament.output.series import open_frame_series
+from filament.output.vtk import ThreadFrameSeries
+from filament.output.vtk_synthetic import synthetic_frame
+
+REPO = Path(__file__).resolve().parents[1]
+TIMES = [0.0, 0.5, 1.0]
+COUNTS = [20, 37, 80]                  # one thread: its points in frames 0, 1, 2
+#: several threads: each one's points in frames 0, 1, 2 (c's does not change)
+THREAD_COUNTS = {"a": [20, 37, 80], "b": [80, 20, 37], "c": [37, 37, 37]}
+ARRAYS = ("arclength", "material_age", "tension", "curvature", "velocity", "drag")
+needs_pvpython = pytest.mark.skipif(shutil.which("pvpython") is None, reason="pvpython not installed")
+needs_pvbatch = pytest.mark.skipif(shutil.which("pvbatch") is None or shutil.which("xvfb-run") is None,
+                                   reason="pvbatch or xvfb-run not installed")
+
+
+def _frame(n: int, t: float, k: int = 0) -> dict:
+    """Frame of ``n`` points at ``t`` as the engine's ``Filament.frame()`` gives it
+    (thread ``k`` of several: moved up in y by ``k`` times 0.4 of its length, so that the
+    threads lie apart in every frame)."""
+    pts, pd, sk, fd = synthetic_frame(n, t)
+    shift = np.array([0.0, 0.4 * fd["L"] * k, 0.0])
+    sk = [dict(s, center=np.asarray(s["center"]) + shift) for s in sk]
+    return {"t": t, "points": pts + shift, "point_data": pd, "skeins": sk, "field_data": fd}
+
+
+def write_one_thread(run: Path, format: str, counts=COUNTS, times=TIMES, resume_at=None) -> Path:
+    """The calls of ``engine._simulate``: one ``open_frame_series`` and a ``write`` per frame."""
+    series = open_frame_series(run, format, resume_at=resume_at, fsync=False)
+    for t, n in zip(times, counts):
+        fr = _frame(n, t)
+        series.write(fr["t"], fr["points"], fr["point_data"], skeins=fr["skeins"],
+                     field_data=fr["field_data"])
+    series.close()
+    return run
+
+
+def write_threads(run: Path, counts=THREAD_COUNTS, times=TIMES, resume_at=None) -> Path:
+    """The calls of ``multi._simulate``: one ``ThreadFrameSeries`` and a ``write`` of every
+    thread's frame per frame."""
+    names = list(counts)
+    series = ThreadFrameSeries(run, names, fsync=False, resume_at=resume_at)
+    for i, t in enumerate(times):
+        series.write([_frame(counts[name][i], t, k) for k, name in enumerate(names)])
+    series.close()
+    return run
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """``{"vtp", "xdmf", "threads"}``: the run folders (read only)."""
+    root = tmp_path_factory.mktemp("changing")
+    return {"vtp": write_one_thread(root / "vtp", "vtp"),
+            "xdmf": write_one_thread(root / "xdmf", "xdmf"),
+            "threads": write_threads(root / "threads")}
+
+
+def _check_thread(mesh, n: int, t: float, k: int = 0) -> None:
+    """``mesh`` is the polyline of ``n`` points written at ``t`` (thread ``k``), arrays and all."""
+    want = _frame(n, t, k)
+    assert mesh.n_points == n
+    assert mesh.n_cells == 1 or mesh.n_cells == n - 1       # one polyline, or n - 1 segments
+    np.testing.assert_allclose(mesh.points, want["points"], rtol=0, atol=0)
+    for name in ARRAYS:
+        np.testing.assert_array_equal(mesh.point_data[name], want["point_data"][name], err_msg=name)
+
+
+# --------------------------------------------------------------------------- pyvista
+def test_pyvista_reads_every_vtp_frame_with_its_point_count(runs):
+    import pyvista as pv
+
+    reader = pv.get_reader(runs["vtp"] / "frames.pvd")
+    assert reader.time_values == pytest.approx(TIMES)
+    for t, n in zip(TIMES, COUNTS):
+        reader.set_active_time_value(t)
+        frame = reader.read()
+        _check_thread(frame[0], n, t)          # the parts in .pvd order: thread, skeins, spheres
+        assert frame[1].n_points == 2
+    for i, (t, n) in enumerate(zip(TIMES, COUNTS)):
+        _check_thread(pv.read(runs["vtp"] / "frames" / f"thread_{i:06d}.vtp"), n, t)
+
+
+def test_pyvista_reads_every_xdmf_frame_with_its_point_count(runs):
+    import pyvista as pv
+
+    reader = pv.get_reader(runs["xdmf"] / "frames.xdmf")
+    assert reader.time_values == pytest.approx(TIMES)
+    for t, n in zip(TIMES, COUNTS):
+        reader.set_active_time_value(t)
+        frame = reader.read()
+        assert frame.keys() == ["skeins", "thread"]
+        _check_thread(frame["thread"], n, t)
+        assert frame["thread"].n_cells == n - 1
+        assert frame["skeins"].n_points == 2
+
+
+def test_xdmf_stores_one_topology_per_point_count(runs, tmp_path):
+    """Each frame's grid names the polyline topology of its own point count; a count that
+    comes back, or does not change, shares the one stored for it."""
+    import h5py
+
+    with h5py.File(runs["xdmf"] / "frames.h5", "r") as h5:
+        assert sorted(h5["topology"]) == sorted(["line_20", "line_37", "line_80", "vertex_2"])
+        for n in COUNTS:
+            conn = h5["topology"][f"line_{n}"][()]
+            np.testing.assert_array_equal(conn, np.column_stack([np.arange(n - 1), np.arange(1, n)]))
+    text = (runs["xdmf"] / "frames.xdmf").read_text()
+    for n in COUNTS:
+        assert text.count(f"frames.h5:/topology/line_{n}<") == 1
+    # 5 frames: 20, 37, 20, 20, 37 points: still two line topologies
+    run = write_one_thread(tmp_path / "again", "xdmf", counts=[20, 37, 20, 20, 37],
+                           times=[0.0, 0.25, 0.5, 0.75, 1.0])
+    with h5py.File(run / "frames.h5", "r") as h5:
+        assert sorted(h5["topology"]) == ["line_20", "line_37", "vertex_2"]
+    text = (run / "frames.xdmf").read_text()
+    assert text.count("frames.h5:/topology/line_20<") == 3 and text.count("frames.h5:/topology/line_37<") == 2
+
+
+def test_pyvista_reads_every_thread_of_every_vtm_frame_with_its_point_count(runs):
+    import pyvista as pv
+
+    run = runs["threads"]
+    for i, t in enumerate(TIMES):
+        frame = pv.read(run / "frames" / f"frame_{i:06d}.vtm")
+        assert frame.keys() == list(THREAD_COUNTS)
+        for k, (name, counts) in enumerate(THREAD_COUNTS.items()):
+            assert frame[name].keys() == ["thread", "skeins", "spheres"]
+            _check_thread(frame[name]["thread"], counts[i], t, k)
+    reader = pv.get_reader(run / "frames.pvd")
+    assert reader.time_values == pytest.approx(TIMES)
+    reader.set_active_time_value(TIMES[1])
+    frame = reader.read()[0]                # the .pvd reader's one block: the frame's .vtm
+    assert [frame[name]["thread"].n_points for name in THREAD_COUNTS] == [37, 20, 37]
+
+
+# --------------------------------------------------------------------------- load_run
+@pytest.mark.parametrize("kind", ["vtp", "xdmf"])
+def test_load_run_gives_each_frame_its_points_and_arrays(runs, kind):
+    run = filament.load_run(runs[kind])
+    np.testing.assert_allclose(run.times, TIMES)
+    for i, (t, n) in enumerate(zip(TIMES, COUNTS)):
+        frame = run.frames[i]
+        assert frame.keys() == ["thread", "skeins", "spheres"]
+        _check_thread(frame["thread"], n, t)
+        assert frame["skeins"].n_points == 2 and frame["spheres"].n_points > 100
+        assert frame["thread"].field_data["L"][0] == pytest.approx(_frame(n, t)["field_data"]["L"])
+    arrays = filament.runs.read_frame_arrays(runs[kind], 2)
+    assert arrays["thread"]["points"].shape == (80, 3)
+    assert all(len(v) == 80 for v in arrays["thread"]["point_data"].values())
+
+
+def test_load_run_gives_each_thread_of_each_frame_its_points_and_arrays(runs):
+    run = filament.load_run(runs["threads"])
+    np.testing.assert_allclose(run.times, TIMES)
+    for i, t in enumerate(TIMES):
+        frame = run.frames[i]
+        assert frame.keys() == list(THREAD_COUNTS)
+        for k, (name, counts) in enumerate(THREAD_COUNTS.items()):
+            _check_thread(frame[name]["thread"], counts[i], t, k)
+
+
+# --------------------------------------------------------------------------- resume
+@pytest.mark.parametrize("kind", ["vtp", "xdmf"])
+def test_a_resumed_series_keeps_the_earlier_counts_and_takes_a_new_one(tmp_path, kind):
+    """Resumed after frame 1 (37 points), the series goes on with 55 points: frames 0 and 1
+    as first written, frame 2 the new one, in every reader."""
+    import pyvista as pv
+
+    run = write_one_thread(tmp_path / "run", kind)
+    write_one_thread(run, kind, counts=[55], times=[1.0], resume_at=0.5)
+    got = filament.load_run(run)
+    np.testing.assert_allclose(got.times, TIMES)
+    for i, (t, n) in enumerate(zip(TIMES, [20, 37, 55])):
+        _check_thread(got.frames[i]["thread"], n, t)
+    reader = pv.get_reader(run / ("frames.pvd" if kind == "vtp" else "frames.xdmf"))
+    reader.set_active_time_value(1.0)
+    frame = reader.read()
+    _check_thread(frame[0] if kind == "vtp" else frame["thread"], 55, 1.0)
+    if kind == "xdmf":
+        import h5py
+
+        with h5py.File(run / "frames.h5", "r") as h5:    # the dropped frame's 80 too: harmless
+            assert {"line_20", "line_37", "line_55"} <= set(h5["topology"])
+
+
+def test_a_resumed_threads_series_keeps_the_earlier_counts_and_takes_new_ones(tmp_path):
+    run = write_threads(tmp_path / "run")
+    write_threads(run, counts={"a": [55], "b": [21], "c": [37]}, times=[1.0], resume_at=0.5)
+    got = filament.load_run(run)
+    np.testing.assert_allclose(got.times, TIMES)
+    last = got.frames[-1]
+    assert [last[name]["thread"].n_points for name in THREAD_COUNTS] == [55, 21, 37]
+    for k, name in enumerate(THREAD_COUNTS):
+        _check_thread(got.frames[1][name]["thread"], THREAD_COUNTS[name][1], 0.5, k)
+        _check_thread(last[name]["thread"], [55, 21, 37][k], 1.0, k)
+
+
+# --------------------------------------------------------------------------- convert
+def test_convert_carries_each_frames_point_count(runs, tmp_path):
+    """vtp -> xdmf, xdmf -> vtu and vtp -> vtu: every frame with its own points, read by
+    load_run, pyvista and meshio."""
+    import meshio
+    import pyvista as pv
+
+    assert cli(["convert", str(runs["vtp"]), "--to", "xdmf", "--out", str(tmp_path / "x"), "--quiet"]) == 0
+    assert cli(["convert", str(runs["xdmf"]), "--to", "vtu", "--out", str(tmp_path / "u"), "--quiet"]) == 0
+    assert cli(["convert", str(runs["vtp"]), "--to", "vtu", "--out", str(tmp_path / "v"), "--quiet"]) == 0
+    converted = filament.load_run(tmp_path / "x")
+    reader = pv.get_reader(tmp_path / "x" / "frames.xdmf")
+    for i, (t, n) in enumerate(zip(TIMES, COUNTS)):
+        _check_thread(converted.frames[i]["thread"], n, t)
+        reader.set_active_time_value(t)
+        _check_thread(reader.read()["thread"], n, t)
+        for folder in ("u", "v"):
+            mesh = meshio.read(tmp_path / folder / "vtu" / f"thread_{i:06d}.vtu")
+            assert mesh.points.shape == (n, 3) and len(mesh.cells[0].data) == n - 1
+            np.testing.assert_array_equal(mesh.point_data["tension"], _frame(n, t)["point_data"]["tension"])
+    reader = pv.get_reader(tmp_path / "u" / "frames_vtu.pvd")
+    reader.set_active_time_value(TIMES[1])
+    assert reader.read()[0].n_points == 37
+
+
+def test_convert_refuses_a_run_of_several_threads_in_one_line(runs, tmp_path, capsys):
+    assert cli(["convert", str(runs["threads"]), "--to", "vtu", "--out", str(tmp_path / "u")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: run holds several threads")
+
+
+# --------------------------------------------------------------------------- filament render
+def _image(path: Path) -> np.ndarray:
+    from PIL import Image
+
+    return np.asarray(Image.open(path).convert("RGB")).astype(int)
+
+
+def _coloured(img: np.ndarray) -> np.ndarray:
+    return (img.max(axis=2) - img.min(axis=2)) > 60
+
+
+def _bands(mask: np.ndarray) -> int:
+    """How many bands of rows hold a pixel of ``mask``."""
+    rows = mask.any(axis=1)
+    return int(np.count_nonzero(rows[1:] & ~rows[:-1]) + rows[0])
+
+
+@pytest.mark.parametrize("kind", ["vtp", "xdmf", "threads"])
+def test_filament_render_draws_every_frame(runs, tmp_path, kind):
+    """A PNG per frame with the thread(s) in colour; one thread: also the tension plot, a
+    curve per frame, each of its own length (an XDMF series the same as a .vtp one)."""
+    out = tmp_path / "png"
+    plots = ["--plots"] if kind != "threads" else []
+    assert cli(["render", str(runs[kind]), "--out", str(out), "--size", "480x240", "--quiet", *plots]) == 0
+    pngs = sorted(out.glob("frame_*.png"))
+    assert len(pngs) == 3
+    for png in pngs:
+        img = _image(png)
+        assert img.shape == (240, 480, 3) and _coloured(img).sum() > 100, png
+        if kind == "threads":
+            assert _bands(_coloured(img[:, : int(0.8 * 480)])) == 3, png      # left of the legend
+    if plots:
+        assert _coloured(_image(out / "tension.png")).sum() > 100
+
+
+def test_filament_render_of_an_xdmf_series_is_that_of_the_vtp_series(runs, tmp_path):
+    for kind in ("vtp", "xdmf"):
+        assert cli(["render", str(runs[kind]), "--out", str(tmp_path / kind), "--size", "480x240",
+                    "--quiet"]) == 0
+    for i in range(3):
+        a, b = (_image(tmp_path / kind / f"frame_{i:04d}.png") for kind in ("vtp", "xdmf"))
+        assert np.abs(a - b).max() <= 2, i
+
+
+# --------------------------------------------------------------------------- ParaView
+PROBE = textwrap.dedent("""
+    import json, sys
+    from paraview.simple import OpenDataFile, XDMFReader, servermanager
+
+    def tree(d):
+        if d is None:
+            return None
+        if not d.IsA("vtkMultiBlockDataSet"):
+            pd = d.GetPointData()
+            t = pd.GetArray("tension")
+            return {"points": d.GetNumberOfPoints(), "cells": d.GetNumberOfCells(),
+                    "arrays": sorted(pd.GetArrayName(j) for j in range(pd.GetNumberOfArrays())),
+                    "tension": [t.GetValue(j) for j in range(t.GetNumberOfTuples())] if t else None}
+        out = {}
+        for i in range(d.GetNumberOfBlocks()):
+            b = d.GetBlock(i)
+            name = d.GetMetaData(i).Get(d.NAME()) if d.HasMetaData(i) else None
+            if b is not None and b.IsA("vtkMultiBlockDataSet") and b.GetNumberOfBlocks() == 1 \\
+                    and not (b.HasMetaData(0) and b.GetMetaData(0).Get(d.NAME())):
+                b = b.GetBlock(0)       # the .pvd reader's wrapper around one part
+            out[name or str(i)] = tree(b)
+        return out
+
+    result = {}
+    for path in sys.argv[1:]:
+        r = XDMFReader(FileNames=[path]) if path.endswith(".xdmf") else OpenDataFile(path)
+        r.UpdatePipelineInformation()
+        times = list(r.TimestepValues)
+        frames = []
+        for t in times:
+            r.UpdatePipeline(t)
+            frames.append(tree(servermanager.Fetch(r)))
+        result[path] = {"times": times, "frames": frames}
+    print("JSON" + json.dumps(result))
+""")
+
+
+def _xvfb(cmd):
+    start = ["-n", str(100 + __import__("os").getpid() % 800)]
+    return (["xvfb-run", "-a", *start] if shutil.which("xvfb-run") else []) + cmd
+
+
+def _check_seen(seen: dict, n: int, t: float, k: int = 0) -> None:
+    assert seen["points"] == n and seen["cells"] in (1, n - 1)
+    assert set(ARRAYS) <= set(seen["arrays"])
+    np.testing.assert_array_equal(seen["tension"], _frame(n, t, k)["point_data"]["tension"])
+
+
+@needs_pvpython
+def test_pvpython_reads_every_frame_with_its_point_count(runs, tmp_path):
+    """Debian's ParaView: the .pvd of one thread (blocks thread, skeins, spheres), the
+    XDMF series (XDMF Reader: blocks thread, skeins) and the .pvd of several threads (a
+    block per thread, each with those three), every frame with its own point count."""
+    script = tmp_path / "probe.py"
+    script.write_text(PROBE)
+    paths = [str(runs["vtp"] / "frames.pvd"), str(runs["xdmf"] / "frames.xdmf"),
+             str(runs["threads"] / "frames.pvd")]
+    r = subprocess.run(_xvfb(["pvpython", str(script), *paths]), capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    seen = json.loads(r.stdout.split("JSON", 1)[1])
+    for path in paths:
+        assert seen[path]["times"] == pytest.approx(TIMES)
+    for i, (t, n) in enumerate(zip(TIMES, COUNTS)):
+        vtp, xdmf = seen[paths[0]]["frames"][i], seen[paths[1]]["frames"][i]
+        assert list(vtp) == ["thread", "skeins", "spheres"] and sorted(xdmf) == ["skeins", "thread"]
+        for frame in (vtp, xdmf):
+            _check_seen(frame["thread"], n, t)
+            assert frame["skeins"]["points"] == 2
+        threads = seen[paths[2]]["frames"][i]
+        assert list(threads) == list(THREAD_COUNTS)
+        for k, (name, counts) in enumerate(THREAD_COUNTS.items()):
+            assert list(threads[name]) == ["thread", "skeins", "spheres"]
+            _check_seen(threads[name]["thread"], counts[i], t, k)
+
+
+def _pvbatch(args, timeout=300):
+    cmd = _xvfb(["pvbatch", str(REPO / "viz" / "paraview_render.py"), *map(str, args)])
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    if r.returncode == 134:     # pvbatch lost its X server to another one starting: once more
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    return r
+
+
+@needs_pvbatch
+@pytest.mark.parametrize("kind", ["vtp", "threads"])
+def test_paraview_render_draws_every_frame(runs, tmp_path, kind):
+    """viz/paraview_render.py: a PNG per frame, each with the thread(s) drawn in colour
+    (one thread coloured by tension, several a colour each, three bands)."""
+    out = tmp_path / "pv"
+    r = _pvbatch([runs[kind], "--out", out, "--size", "640x360"])
+    assert r.returncode == 0, r.stderr[-2000:]
+    pngs = sorted(out.glob("frame_*.png"))
+    assert len(pngs) == 3
+    for png in pngs:
+        img = _image(png)
+        assert img.shape == (360, 640, 3)
+        if kind == "vtp":
+            main = img[:, : int(0.75 * 640) - 2]
+            assert ((main[..., 0] - main[..., 2]) > 80).sum() > 30, png     # tension's red
+        else:
+            assert _bands(_coloured(img[:, : int(0.8 * 640)])) == 3, png     # left of the legend
