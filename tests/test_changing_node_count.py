@@ -205,6 +205,31 @@ def test_a_resumed_series_keeps_the_earlier_counts_and_takes_a_new_one(tmp_path,
             assert {"line_20", "line_37", "line_55"} <= set(h5["topology"])
 
 
+def test_a_resume_makes_the_topologies_anew_not_from_the_killed_file(tmp_path):
+    """A run killed while it stored the segments of a new point count (80) leaves them in
+    ``frames.h5`` unfinished; the resumed run writing a frame of 80 points again gives it
+    whole segments, made anew, as it does those of the frames it keeps."""
+    import h5py
+    import pyvista as pv
+
+    run = write_one_thread(tmp_path / "run", "xdmf")
+    with h5py.File(run / "frames.h5", "a") as h5:      # what the kill left: garbage, no frame
+        h5["topology"]["line_80"][...] = 0
+        h5["topology"]["line_37"][5:] = 0
+        del h5["thread"]["000002"].attrs["complete"]
+    write_one_thread(run, "xdmf", counts=[80], times=[1.0], resume_at=0.5)
+    with h5py.File(run / "frames.h5", "r") as h5:
+        for n in (37, 80):
+            np.testing.assert_array_equal(h5["topology"][f"line_{n}"][()],
+                                          np.column_stack([np.arange(n - 1), np.arange(1, n)]))
+    reader = pv.get_reader(run / "frames.xdmf")
+    for t, n in zip(TIMES, COUNTS):
+        reader.set_active_time_value(t)
+        thread = reader.read()["thread"]
+        _check_thread(thread, n, t)
+        assert thread.compute_cell_sizes(length=True)["Length"].min() > 0      # no collapsed segment
+
+
 def test_a_resumed_threads_series_keeps_the_earlier_counts_and_takes_new_ones(tmp_path):
     run = write_threads(tmp_path / "run")
     write_threads(run, counts={"a": [55], "b": [21], "c": [37]}, times=[1.0], resume_at=0.5)

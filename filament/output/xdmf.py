@@ -12,7 +12,8 @@ thousands of .vtp files are slow to list, copy and open.  ParaView opens
 and "skeins"; :class:`meshio.xdmf.TimeSeriesReader` reads it too (it sees the
 "thread" collection, the last one).  Each frame has its own geometry (the thread
 moves); its polyline topology (N - 1 two-node segments) is stored once per node
-count.  The skein spheres (part 2 of the .vtp series) are not written: ParaView
+count, ``/topology/line_<N>``, and each frame's grid names the one of its own count, so
+the node count may change from frame to frame.  The skein spheres (part 2 of the .vtp series) are not written: ParaView
 draws them as glyphs of ``radius``.  Frame-level values (``TimeValue``, ``L``,
 ``tail_R``, ...) are HDF5 attributes of each frame's group and ``Information``
 elements of its grid.
@@ -33,7 +34,8 @@ checkpoint is in the file.  The file is written in the HDF5 1.8 format, which ha
 the superblock as ``h5clear -s -i`` would (:func:`_repair_superblock`: the flag of a file
 of the newer format, as earlier versions wrote, and an end of file a kill inside a flush
 left short), copies its frames up to the checkpoint into a new file that replaces it
-(the killed file is only read, never edited), and writes the later ones again.
+(the killed file is only read, never edited; the topologies are made anew, not copied,
+so segments a kill left half stored are not used again), and writes the later ones again.
 HDF5 itself is not crash-proof: should a kill inside an HDF5 write leave the file
 unreadable, ``--resume`` stops with one line and leaves the file as it is.
 ``filament bench frames`` measures the cost of a frame; the numbers are in
@@ -244,8 +246,8 @@ class XdmfFrameSeries:
                     for _, k in kept:
                         if k in src[part]:
                             src.copy(src[part][k], g, name=k)
-                if "topology" in src:   # the connectivity the frames' topologies share
-                    src.copy(src["topology"], dst, name="topology")
+                # not /topology: the segments of each point count are made anew (below) for
+                # the frames kept, so none the kill left unfinished is used again
         except _H5_ERRORS as exc:
             tmp.unlink(missing_ok=True)
             raise self._unreadable(exc) from None
@@ -255,7 +257,7 @@ class XdmfFrameSeries:
         os.replace(tmp, self.h5_path)
         self._h5 = h5 = h5py.File(self.h5_path, "a", libver=_LIBVER)
         self.times = [t for t, _ in kept]
-        for _, k in kept:
+        for _, k in kept:   # (each fragment stores the topology of its point count)
             for part in _PARTS:
                 if k in h5[part]:
                     self._fragments[part].append(self._fragment_from(h5, part, k))
