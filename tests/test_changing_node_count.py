@@ -230,6 +230,78 @@ def test_a_resume_makes_the_topologies_anew_not_from_the_killed_file(tmp_path):
         assert thread.compute_cell_sizes(length=True)["Length"].min() > 0      # no collapsed segment
 
 
+KILLED_CHILD = textwrap.dedent("""
+    import sys
+    from pathlib import Path
+    from filament.output.xdmf import XdmfFrameSeries
+    from filament.output.vtk_synthetic import synthetic_frame
+    run = Path(sys.argv[1])
+    resume = float(sys.argv[2]) if len(sys.argv) > 2 else None
+    s = XdmfFrameSeries(run, resume_at=resume, fsync=False)
+    k = s.frame_count
+    print("ready", flush=True)
+    while True:
+        t = 1e-3 * k
+        pts, pd, sk, fd = synthetic_frame(1000 + 7 * (k % 50), t)    # a new count most frames
+        pd["tension"][0] = t
+        s.write(t, pts, pd, skeins=sk, field_data=fd)
+        k += 1
+        if k % 3 == 0:           # a run's checkpoint: the frames so far are in the file
+            s.flush()
+            print(f"checkpoint {t!r}", flush=True)
+""")
+
+
+def test_xdmf_killed_while_the_point_count_changes_resumes_whole(tmp_path):
+    """SIGKILL at random moments of an XDMF series whose point count changes from frame to
+    frame (so kills land while new segments are stored too): each resume keeps every frame
+    up to the checkpoint, each read by pyvista with its own count and whole segments."""
+    import os
+    import random
+    import signal
+    import sys
+    import time
+
+    import h5py
+    import pyvista as pv
+
+    rng = random.Random(20261224)
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    resume, kept = None, []
+    for kill in range(5):
+        child = subprocess.Popen([sys.executable, "-c", KILLED_CHILD, str(tmp_path)]
+                                 + ([repr(resume)] if resume is not None else []),
+                                 env=env, stdout=subprocess.PIPE, text=True)
+        assert child.stdout.readline().strip() == "ready"
+        time.sleep(rng.uniform(0.05, 0.5))
+        child.send_signal(signal.SIGKILL)
+        child.wait()
+        checkpoints = [float(x.split()[1]) for x in child.stdout.read().splitlines()
+                       if x.startswith("checkpoint")]
+        if not checkpoints:
+            continue
+        resume = checkpoints[-1] if kill % 2 == 0 or len(checkpoints) < 2 else checkpoints[len(checkpoints) // 2]
+        series = open_frame_series(tmp_path, "xdmf", resume_at=resume, fsync=False)
+        assert series.times == [1e-3 * k for k in range(round(resume / 1e-3) + 1)], "frames lost"
+        series.close()
+        kept.append(series.frame_count)
+        with h5py.File(tmp_path / "frames.h5", "r") as h5:
+            for name, conn in h5["topology"].items():
+                n = int(name.split("_")[1])
+                want = (np.column_stack([np.arange(n - 1), np.arange(1, n)]) if name.startswith("line")
+                        else np.arange(n).reshape(-1, 1))
+                np.testing.assert_array_equal(conn[()], want, err_msg=name)
+        reader = pv.get_reader(tmp_path / "frames.xdmf")
+        assert len(reader.time_values) == series.frame_count
+        for k in sorted({0, series.frame_count // 2, series.frame_count - 1}):
+            reader.set_active_time_value(reader.time_values[k])
+            thread = reader.read()["thread"]
+            assert thread.n_points == 1000 + 7 * (k % 50) and thread.n_cells == thread.n_points - 1
+            assert thread.point_data["tension"][0] == pytest.approx(1e-3 * k)
+    assert kept and kept[-1] > 0
+    print("frames kept after each kill:", kept)
+
+
 def test_a_resumed_threads_series_keeps_the_earlier_counts_and_takes_new_ones(tmp_path):
     run = write_threads(tmp_path / "run")
     write_threads(run, counts={"a": [55], "b": [21], "c": [37]}, times=[1.0], resume_at=0.5)
