@@ -474,21 +474,39 @@ def _pvbatch(args, timeout=300):
     return r
 
 
+@pytest.fixture(scope="module")
+def paraview_pngs(runs, tmp_path_factory):
+    """viz/paraview_render.py (pvbatch) of each run: ``{kind: [PNG paths]}``."""
+    root = tmp_path_factory.mktemp("pv")
+    out = {}
+    for kind in ("vtp", "xdmf", "threads"):
+        r = _pvbatch([runs[kind], "--out", root / kind, "--size", "640x360"])
+        assert r.returncode == 0, r.stderr[-2000:]
+        out[kind] = sorted((root / kind).glob("frame_*.png"))
+    return out
+
+
 @needs_pvbatch
-@pytest.mark.parametrize("kind", ["vtp", "threads"])
-def test_paraview_render_draws_every_frame(runs, tmp_path, kind):
+@pytest.mark.parametrize("kind", ["vtp", "xdmf", "threads"])
+def test_paraview_render_draws_every_frame(paraview_pngs, kind):
     """viz/paraview_render.py: a PNG per frame, each with the thread(s) drawn in colour
     (one thread coloured by tension, several a colour each, three bands)."""
-    out = tmp_path / "pv"
-    r = _pvbatch([runs[kind], "--out", out, "--size", "640x360"])
-    assert r.returncode == 0, r.stderr[-2000:]
-    pngs = sorted(out.glob("frame_*.png"))
+    pngs = paraview_pngs[kind]
     assert len(pngs) == 3
     for png in pngs:
         img = _image(png)
         assert img.shape == (360, 640, 3)
-        if kind == "vtp":
+        if kind == "threads":
+            assert _bands(_coloured(img[:, : int(0.8 * 640)])) == 3, png     # left of the legend
+        else:
             main = img[:, : int(0.75 * 640) - 2]
             assert ((main[..., 0] - main[..., 2]) > 80).sum() > 30, png     # tension's red
-        else:
-            assert _bands(_coloured(img[:, : int(0.8 * 640)])) == 3, png     # left of the legend
+            assert ((main[..., 2] - main[..., 0]) > 80).sum() > 30, png     # and blue
+
+
+@needs_pvbatch
+def test_paraview_render_of_an_xdmf_series_is_that_of_the_vtp_series(paraview_pngs):
+    """The XDMF Reader's frames drawn as the .vtp frames are: the same pictures, the label's
+    length (from the arclength array) included."""
+    for a, b in zip(paraview_pngs["vtp"], paraview_pngs["xdmf"]):
+        assert np.abs(_image(a) - _image(b)).max() <= 2, (a, b)

@@ -1,4 +1,4 @@
-"""Render a run's frames.pvd to PNG frames with ParaView (pvbatch / pvpython).
+"""Render a run's frames.pvd (or frames.xdmf) to PNG frames with ParaView (pvbatch / pvpython).
 
     xvfb-run -a pvbatch viz/paraview_render.py RUN_DIR [--out PNG_DIR] [--every K]
         [--size 1280x720] [--color thread|FIELD] [--zoom NAME | --no-zoom] [--no-legend]
@@ -9,7 +9,11 @@ directory layout is described in docs/output.md.  A run of one thread has the bl
 ``thread`` (polyline), ``skeins`` (one point each, ``radius`` array) and ``spheres``
 (the skeins as sphere surfaces, not used here); a run of several threads
 (``[[threads]]``, one ``.vtm`` per frame) has a block per thread, by name, each holding
-those three.
+those three.  A run written as XDMF (``output.format = "xdmf"``: ``frames.xdmf`` +
+``frames.h5``, no ``frames.pvd``) is read with ParaView's XDMF Reader, whose blocks are
+``thread`` and ``skeins``; its frame values are not field data there, so a thread's
+length is that of its ``arclength`` array.  A thread's point count may change from frame
+to frame in either format.
 
 What is drawn, per frame:
 * every thread as a tube, coloured by ``--color``: ``thread`` (each thread its own
@@ -77,7 +81,7 @@ def thread_colour(k, n):
 
 def _args(argv):
     p = argparse.ArgumentParser(prog="paraview_render.py", description=__doc__.split("\n")[0])
-    p.add_argument("run", help="run directory holding frames.pvd")
+    p.add_argument("run", help="run directory holding frames.pvd or frames.xdmf")
     p.add_argument("--out", help="folder for the PNG frames (default RUN/pv)")
     p.add_argument("--every", type=int, default=1, help="render every K-th frame")
     p.add_argument("--size", default="1280x720", help="image size WxH in pixels")
@@ -112,10 +116,20 @@ def _nice_length(x):
 
 def run_layout(run):
     """``(pvd, names)``: names is the list of thread names of a run of several threads
-    (the blocks of its first ``.vtm``), or None for a run of one thread."""
+    (the blocks of its first ``.vtm``), or None for a run of one thread; ``pvd`` is the
+    run's ``frames.xdmf`` for a run written as XDMF (one thread)."""
     pvd = os.path.join(run, "frames.pvd")
+    xdmf = os.path.join(run, "frames.xdmf")
+    if not os.path.isfile(pvd) and os.path.isfile(xdmf):
+        try:
+            grids = [g for g in ET.parse(xdmf).getroot().iter("Grid") if g.get("GridType") == "Uniform"]
+        except ET.ParseError as e:
+            raise Refused("error: run: %s is not a readable .xdmf (%s)" % (xdmf, e))
+        if not grids:
+            raise Refused("error: run: %s lists no frames" % xdmf)
+        return xdmf, None
     if not os.path.isfile(pvd):
-        raise Refused("error: run: no frames.pvd in %r" % run)
+        raise Refused("error: run: no frames.pvd or frames.xdmf in %r" % run)
     try:
         sets = list(ET.parse(pvd).getroot().iter("DataSet"))
     except ET.ParseError as e:
@@ -151,7 +165,7 @@ def _blocks(data, names):
         """The data set itself: the .pvd reader puts each part of a frame in a block of its own."""
         while obj is not None and obj.IsA("vtkMultiBlockDataSet") and obj.GetNumberOfBlocks() == 1:
             obj = obj.GetBlock(0)
-        return obj if obj is not None and obj.IsA("vtkPolyData") else None
+        return obj if obj is not None and obj.IsA("vtkDataSet") else None   # (XDMF: unstructured)
 
     if names is None:   # one thread: named blocks; a run written before they were named: by place
         th, sk = child(data, "thread"), child(data, "skeins")
@@ -166,6 +180,16 @@ def _field(ds, name, default=float("nan")):
     fd = ds.GetFieldData() if ds is not None else None
     a = fd.GetArray(name) if fd is not None else None
     return a.GetValue(0) if a is not None and a.GetNumberOfTuples() else default
+
+
+def _length(th):
+    """A thread's length: its frame value ``L``, else the end of its ``arclength`` array
+    (an XDMF series), else nan."""
+    L = _field(th, "L")
+    if L == L or th is None:
+        return L
+    s = th.GetPointData().GetArray("arclength")
+    return s.GetRange(0)[1] if s is not None and s.GetNumberOfTuples() else L
 
 
 def _skeins(sk):
@@ -374,10 +398,10 @@ def main(argv):
 
     from paraview.simple import (AssignViewToLayout, ColorBy, CreateLayout, CreateView,
                                  ExtractBlock, GetColorTransferFunction, GetScalarBar, Glyph,
-                                 Line, PVDReader, Render, SaveScreenshot, Show, Text, Threshold,
-                                 Tube, servermanager)
+                                 ExtractSurface, Line, PVDReader, Render, SaveScreenshot, Show,
+                                 Text, Threshold, TriangleStrips, Tube, XDMFReader, servermanager)
 
-    reader = PVDReader(FileName=pvd)
+    reader = XDMFReader(FileNames=[pvd]) if pvd.endswith(".xdmf") else PVDReader(FileName=pvd)
     try:
         times = [float(t) for t in reader.TimestepValues] or [0.0]
     except TypeError:   # a single time step is given as a number
@@ -444,6 +468,8 @@ def main(argv):
     tubes, ztubes = [], []
     for k, sel in enumerate(selectors):
         th = ExtractBlock(Input=reader, Selectors=sel)
+        if pvd.endswith(".xdmf"):   # N - 1 segments of an unstructured grid: one polyline for Tube
+            th = TriangleStrips(Input=ExtractSurface(Input=th))
         for v, into in ((view, tubes), (zview, ztubes)):
             if v is None:
                 continue
@@ -584,7 +610,7 @@ def main(argv):
         for tube in tubes:
             tube.Radius = 0.004 * size if len(tubes) <= 10 else 0.002 * size
         place_scale(0, (cx, cy, cz), half_h, aspect, size, right=0.97 - legend_room)
-        Ls = [_field(th, "L") for _, th, _ in blocks]
+        Ls = [_length(th) for _, th, _ in blocks]
         if several:
             what = "%d threads, total L = %s" % (len(names), _fmt_length(sum(x for x in Ls if x == x)))
             if outside:
