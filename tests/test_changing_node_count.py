@@ -230,6 +230,28 @@ def test_a_resume_makes_the_topologies_anew_not_from_the_killed_file(tmp_path):
         assert thread.compute_cell_sizes(length=True)["Length"].min() > 0      # no collapsed segment
 
 
+@pytest.mark.parametrize("threads", [False, True])
+def test_a_lost_frames_pvd_is_rebuilt_with_each_frames_count(tmp_path, threads, capsys):
+    """frames.pvd deleted: a resume rebuilds it from the frame files, each frame with its
+    own point count."""
+    run = write_threads(tmp_path / "run") if threads else write_one_thread(tmp_path / "run", "vtp")
+    (run / "frames.pvd").unlink()
+    if threads:
+        write_threads(run, counts={"a": [55], "b": [21], "c": [37]}, times=[1.0], resume_at=0.5)
+    else:
+        write_one_thread(run, "vtp", counts=[55], times=[1.0], resume_at=0.5)
+    assert "was missing; rebuilt it" in capsys.readouterr().err
+    got = filament.load_run(run)
+    np.testing.assert_allclose(got.times, TIMES)
+    for i, t in enumerate(TIMES):
+        if threads:
+            want = [THREAD_COUNTS[name][i] for name in THREAD_COUNTS] if i < 2 else [55, 21, 37]
+            for k, name in enumerate(THREAD_COUNTS):
+                _check_thread(got.frames[i][name]["thread"], want[k], t, k)
+        else:
+            _check_thread(got.frames[i]["thread"], [20, 37, 55][i], t)
+
+
 KILLED_CHILD = textwrap.dedent("""
     import sys
     from pathlib import Path
