@@ -31,9 +31,17 @@ COUNTS = [20, 37, 80]                  # one thread: its points in frames 0, 1, 
 #: several threads: each one's points in frames 0, 1, 2 (c's does not change)
 THREAD_COUNTS = {"a": [20, 37, 80], "b": [80, 20, 37], "c": [37, 37, 37]}
 ARRAYS = ("arclength", "material_age", "tension", "curvature", "velocity", "drag")
-needs_pvpython = pytest.mark.skipif(shutil.which("pvpython") is None, reason="pvpython not installed")
-needs_pvbatch = pytest.mark.skipif(shutil.which("pvbatch") is None or shutil.which("xvfb-run") is None,
-                                   reason="pvbatch or xvfb-run not installed")
+
+def _paraview(*tools):
+    """Marks a test of Debian's ParaView: skipped, saying why, without one of ``tools``
+    (.ci/run installs them, so CI runs these)."""
+    missing = [t for t in tools if shutil.which(t) is None]
+    return lambda f: pytest.mark.paraview(pytest.mark.skipif(
+        bool(missing), reason=f"{', '.join(missing)} not installed")(f))
+
+
+needs_pvpython = _paraview("pvpython")
+needs_pvbatch = _paraview("pvbatch", "xvfb-run")
 
 
 def _frame(n: int, t: float, k: int = 0) -> dict:
