@@ -189,6 +189,48 @@ def test_load_run_gives_each_thread_of_each_frame_its_points_and_arrays(runs):
             _check_thread(frame[name]["thread"], counts[i], t, k)
 
 
+def write_depleting(run: Path, format: str) -> Path:
+    """One thread of 20, 37, 80 points whose skeins are depleted one by one: 2, 1, 0 skeins
+    (a depleted one left out, its radius 0 in the frame values, as the engine does)."""
+    series = open_frame_series(run, format, fsync=False)
+    for i, (t, n) in enumerate(zip(TIMES, COUNTS)):
+        fr = _frame(n, t)
+        for end in ("tail", "head")[: i]:
+            fr["field_data"][f"{end}_R"] = 0.0
+        series.write(t, fr["points"], fr["point_data"], skeins=fr["skeins"][i:],
+                     field_data=fr["field_data"])
+    series.close()
+    return run
+
+
+@pytest.fixture(scope="module")
+def depleting(tmp_path_factory):
+    root = tmp_path_factory.mktemp("depleting")
+    return {kind: write_depleting(root / kind, kind) for kind in ("vtp", "xdmf")}
+
+
+@pytest.mark.parametrize("kind", ["vtp", "xdmf"])
+def test_skeins_depleted_one_by_one_as_the_thread_count_changes(depleting, tmp_path, kind):
+    """The skeins part changes its point count too (2, 1, 0): load_run, pyvista and
+    filament render take each frame as it is, with no stale skein."""
+    import pyvista as pv
+
+    run = depleting[kind]
+    got = filament.load_run(run)
+    reader = pv.get_reader(run / ("frames.pvd" if kind == "vtp" else "frames.xdmf"))
+    for i, (t, n) in enumerate(zip(TIMES, COUNTS)):
+        frame = got.frames[i]
+        _check_thread(frame["thread"], n, t)
+        assert frame["skeins"].n_points == 2 - i
+        assert (frame["spheres"].n_points > 0) == (i < 2)
+        reader.set_active_time_value(t)
+        read = reader.read()
+        skeins = read[1] if kind == "vtp" else read["skeins"]
+        assert (skeins.n_points if skeins is not None else 0) == 2 - i    # (XDMF: no block at all)
+    assert cli(["render", str(run), "--out", str(tmp_path / "png"), "--size", "480x240", "--quiet"]) == 0
+    assert len(list((tmp_path / "png").glob("frame_*.png"))) == 3
+
+
 # --------------------------------------------------------------------------- resume
 @pytest.mark.parametrize("kind", ["vtp", "xdmf"])
 def test_a_resumed_series_keeps_the_earlier_counts_and_takes_a_new_one(tmp_path, kind):
@@ -505,14 +547,15 @@ def _pvbatch(args, timeout=300):
 
 
 @pytest.fixture(scope="module")
-def paraview_pngs(runs, tmp_path_factory):
+def paraview_pngs(runs, depleting, tmp_path_factory):
     """viz/paraview_render.py (pvbatch) of each run: ``{kind: [PNG paths]}``."""
     root = tmp_path_factory.mktemp("pv")
     out = {}
-    for kind in ("vtp", "xdmf", "threads"):
-        r = _pvbatch([runs[kind], "--out", root / kind, "--size", "640x360"])
+    for kind in ("vtp", "xdmf", "threads", "depleting vtp", "depleting xdmf"):
+        run = depleting[kind.split()[1]] if kind.startswith("depleting") else runs[kind]
+        r = _pvbatch([run, "--out", root / kind.replace(" ", "_"), "--size", "640x360"])
         assert r.returncode == 0, r.stderr[-2000:]
-        out[kind] = sorted((root / kind).glob("frame_*.png"))
+        out[kind] = sorted((root / kind.replace(" ", "_")).glob("frame_*.png"))
     return out
 
 
@@ -537,6 +580,11 @@ def test_paraview_render_draws_every_frame(paraview_pngs, kind):
 @needs_pvbatch
 def test_paraview_render_of_an_xdmf_series_is_that_of_the_vtp_series(paraview_pngs):
     """The XDMF Reader's frames drawn as the .vtp frames are: the same pictures, the label's
-    length (from the arclength array) included."""
-    for a, b in zip(paraview_pngs["vtp"], paraview_pngs["xdmf"]):
-        assert np.abs(_image(a) - _image(b)).max() <= 2, (a, b)
+    length (from the arclength array) included; also as the skeins are depleted (a frame
+    without skeins has no skeins block in the XDMF series)."""
+    for vtp, xdmf in (("vtp", "xdmf"), ("depleting vtp", "depleting xdmf")):
+        assert len(paraview_pngs[vtp]) == len(paraview_pngs[xdmf]) == 3
+        for a, b in zip(paraview_pngs[vtp], paraview_pngs[xdmf]):
+            assert np.abs(_image(a) - _image(b)).max() <= 2, (a, b)
+    last = _image(paraview_pngs["depleting xdmf"][-1])      # no skein left: no green sphere
+    assert not ((last[..., 1] - np.maximum(last[..., 0], last[..., 2])) > 40).any()

@@ -13,8 +13,8 @@ and "skeins"; :class:`meshio.xdmf.TimeSeriesReader` reads it too (it sees the
 "thread" collection, the last one).  Each frame has its own geometry (the thread
 moves); its polyline topology (N - 1 two-node segments) is stored once per node
 count, ``/topology/line_<N>``, and each frame's grid names the one of its own count, so
-the node count may change from frame to frame.  The skein spheres (part 2 of the .vtp series) are not written: ParaView
-draws them as glyphs of ``radius``.  Frame-level values (``TimeValue``, ``L``,
+the node count may change from frame to frame.  The skein spheres (part 2 of the .vtp
+series) are not written: ParaView draws them as glyphs of ``radius``.  Frame-level values (``TimeValue``, ``L``,
 ``tail_R``, ...) are HDF5 attributes of each frame's group and ``Information``
 elements of its grid.
 
