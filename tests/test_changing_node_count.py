@@ -588,3 +588,81 @@ def test_paraview_render_of_an_xdmf_series_is_that_of_the_vtp_series(paraview_pn
             assert np.abs(_image(a) - _image(b)).max() <= 2, (a, b)
     last = _image(paraview_pngs["depleting xdmf"][-1])      # no skein left: no green sphere
     assert not ((last[..., 1] - np.maximum(last[..., 0], last[..., 2])) > 40).any()
+
+
+# --------------------------------------------------------------------------- the engine's own calls
+ENGINE_SCENE = """\
+name = "regrid"
+model = "filament"
+[fluid]
+viscosity = 1.0e-3
+[flow]
+kind = "uniform"
+speed = 1.0
+direction = [-1.0, 0.0, 0.0]
+[thread]
+radius = 1.0e-6
+length = 1.0e-4
+[head]
+kind = "skein"
+radius = 50e-6
+pinned = true
+peel = { force_ratio = 0.5, exponent = 0.5, drag = "thread", velocity_scale = 1.0 }
+[run]
+t_end = 0.003
+[numerics]
+nodes = 16
+dt = 5.0e-4
+[output]
+every = 0.001
+"""
+ENGINE_THREADS = """
+[[threads]]
+name = "a"
+[[threads]]
+name = "b"
+thread = { head_at = [5e-4, 0.0] }
+"""
+#: the point count the patched Filament.frame gives frame i (of t = i ms)
+ENGINE_COUNTS = [16, 23, 40, 9]
+
+
+def _regridded(frame):
+    """``Filament.frame`` as it will be once the thread is re-gridded between frames: its
+    points and point arrays resampled to ``ENGINE_COUNTS[i]`` nodes at frame i."""
+    def patched(self):
+        fr = frame(self)
+        n = ENGINE_COUNTS[round(fr["t"] / 1e-3) % len(ENGINE_COUNTS)]
+        u0, u = np.linspace(0, 1, len(fr["points"])), np.linspace(0, 1, n)
+        resample = lambda a: (np.interp(u, u0, a) if a.ndim == 1 else      # noqa: E731
+                              np.column_stack([np.interp(u, u0, c) for c in a.T]))
+        return dict(fr, points=resample(fr["points"]),
+                    point_data={k: resample(np.asarray(v, float)) for k, v in fr["point_data"].items()})
+    return patched
+
+
+@pytest.mark.parametrize("scene", ["one vtp", "one xdmf", "threads"])
+def test_runs_of_the_engine_write_frames_of_changing_point_count(tmp_path, monkeypatch, scene):
+    """``filament run`` with the engine's frames re-gridded between frames (one thread, as
+    .vtp and as XDMF; two threads): every frame is read back with its own point count, and
+    the run renders."""
+    from filament.engine import Filament
+
+    monkeypatch.setattr(Filament, "frame", _regridded(Filament.frame))
+    text = ENGINE_SCENE + ('\nformat = "xdmf"\n' if scene == "one xdmf" else "") \
+        + (ENGINE_THREADS if scene == "threads" else "")
+    path = tmp_path / "scene.toml"
+    path.write_text(text)
+    out = tmp_path / "run"
+    assert cli(["run", str(path), "--out", str(out), "--quiet"]) == 0
+    assert (out / "frames.xdmf").is_file() == (scene == "one xdmf") != (out / "frames.pvd").is_file()
+    run = filament.load_run(out)
+    np.testing.assert_allclose(run.times, [0.0, 1e-3, 2e-3, 3e-3], atol=1e-12)
+    for i, frame in enumerate(run.frames):
+        threads = [frame[name] for name in ("a", "b")] if scene == "threads" else [frame]
+        for blocks in threads:
+            assert blocks["thread"].n_points == ENGINE_COUNTS[i]
+            assert blocks["thread"].point_data["tension"].shape == (ENGINE_COUNTS[i],)
+            assert blocks["skeins"].n_points == 1
+    assert cli(["render", str(out), "--out", str(tmp_path / "png"), "--size", "320x160", "--quiet"]) == 0
+    assert len(list((tmp_path / "png").glob("frame_*.png"))) == 4
