@@ -4,7 +4,12 @@
   ``output.format = "xdmf"`` writes it; :mod:`filament.output.xdmf`);
 * ``--to vtu``: one VTK unstructured-grid file per frame and part, written by meshio,
   ``vtu/thread_000000.vtu``, ``vtu/skeins_000000.vtu``, listed with their times and
-  block names in ``frames_vtu.pvd`` (for tools that read .vtu but not .vtp).
+  block names in ``frames_vtu.pvd`` (for tools that read .vtu but not .vtp).  A run of
+  several threads gets each thread's files in ``vtu/<name>/`` and, per frame, a
+  multiblock ``vtu/frame_000000.vtm`` with a block per thread named after it (as its
+  ``frames/*.vtm``), which ``frames_vtu.pvd`` lists.
+
+Each frame keeps its own point count (a thread's may change from frame to frame).
 
 The source is whichever series the run has (``frames.pvd`` or ``frames.xdmf``); the
 converted files go into ``--out`` (default: the run directory itself).  Existing
@@ -60,32 +65,57 @@ def to_xdmf(run: Path, out: Path, progress=None) -> Path:
     return out / "frames.xdmf"
 
 
-def to_vtu(run: Path, out: Path, progress=None) -> Path:
-    """Write the frames of ``run`` as ``out/vtu/*.vtu`` (meshio) and ``out/frames_vtu.pvd``."""
+def _write_vtu_parts(fr: dict, folder: Path, i: int) -> list[tuple[str, str]]:
+    """Write the thread and skeins parts of one thread's frame ``i`` (``fr``, as
+    :func:`filament.runs.read_frame_arrays` gives it) into ``folder``; returns
+    ``[(part, file name)]``."""
     import meshio
 
-    from .output.vtk import _atomic_write_bytes
+    written = []
+    for part, arrays in (("thread", fr["thread"]), ("skeins", fr["skeins"])):
+        if arrays is None:
+            continue
+        pts = arrays["points"]
+        n = len(pts)
+        if part == "thread" and n >= 2:
+            cells = [("line", np.column_stack([np.arange(n - 1), np.arange(1, n)]))]
+        else:
+            cells = [("vertex", np.arange(n).reshape(-1, 1))]
+        field = {k: np.atleast_1d(np.asarray(v, float)) for k, v in arrays["field_data"].items()
+                 if k != "skein_names"}
+        mesh = meshio.Mesh(pts, cells, point_data=dict(arrays["point_data"]), field_data=field)
+        name = f"{part}_{i:06d}.vtu"
+        meshio.write(folder / name, mesh, file_format="vtu")
+        written.append((part, name))
+    return written
+
+
+def to_vtu(run: Path, out: Path, progress=None) -> Path:
+    """Write the frames of ``run`` as ``out/vtu/*.vtu`` (meshio) and ``out/frames_vtu.pvd``
+    (several threads: ``out/vtu/<name>/*.vtu`` and a ``out/vtu/frame_*.vtm`` per frame)."""
+    from .output.vtk import _BYTE_ORDER, _atomic_write_bytes, _xml_name
 
     folder = out / "vtu"
     folder.mkdir(parents=True, exist_ok=True)
     entries = []
     for i in range(len(frame_times(run))):
         fr = read_frame_arrays(run, i)
-        for part, arrays in (("thread", fr["thread"]), ("skeins", fr["skeins"])):
-            if arrays is None:
-                continue
-            pts = arrays["points"]
-            n = len(pts)
-            if part == "thread" and n >= 2:
-                cells = [("line", np.column_stack([np.arange(n - 1), np.arange(1, n)]))]
-            else:
-                cells = [("vertex", np.arange(n).reshape(-1, 1))]
-            field = {k: np.atleast_1d(np.asarray(v, float)) for k, v in arrays["field_data"].items()
-                     if k != "skein_names"}
-            mesh = meshio.Mesh(pts, cells, point_data=dict(arrays["point_data"]), field_data=field)
-            name = f"{part}_{i:06d}.vtu"
-            meshio.write(folder / name, mesh, file_format="vtu")
-            entries.append((fr["t"], 0 if part == "thread" else 1, part, f"vtu/{name}"))
+        if "threads" not in fr:
+            for part, name in _write_vtu_parts(fr, folder, i):
+                entries.append((fr["t"], 0 if part == "thread" else 1, part, f"vtu/{name}"))
+        else:   # a block per thread, named after it, as the run's own frames/*.vtm
+            blocks = []
+            for k, (thread, parts) in enumerate(fr["threads"].items()):
+                (folder / thread).mkdir(exist_ok=True)
+                sets = "".join(f'    <DataSet index="{j}" name="{part}" file="{_xml_name(thread)}/{name}"/>\n'
+                               for j, (part, name) in enumerate(_write_vtu_parts(parts, folder / thread, i)))
+                blocks.append(f'  <Block index="{k}" name="{_xml_name(thread)}">\n{sets}  </Block>\n')
+            vtm = f"frame_{i:06d}.vtm"
+            text = ('<?xml version="1.0"?>\n'
+                    f'<VTKFile type="vtkMultiBlockDataSet" version="1.0" byte_order="{_BYTE_ORDER}">\n'
+                    "<vtkMultiBlockDataSet>\n" + "".join(blocks) + "</vtkMultiBlockDataSet>\n</VTKFile>\n")
+            _atomic_write_bytes(folder / vtm, [text.encode()])
+            entries.append((fr["t"], 0, "threads", f"vtu/{vtm}"))
         if progress is not None:
             progress.update(i + 1)
     rows = "".join(f'    <DataSet timestep="{t!r}" group="" part="{p}" name="{nm}" file="{f}"/>\n'
@@ -104,9 +134,11 @@ def main(args) -> int:
     if fmt is None:
         raise SceneError("run", f"must be a run directory with frames (frames.pvd or frames.xdmf), "
                                 f"got {str(run)!r}")
-    if fmt == "vtp" and (run / "frames.pvd").read_text(encoding="utf-8").find(".vtm\"") >= 0:
-        raise SceneError("run", f"holds several threads (frames/*.vtm), which convert does not "
-                                f"take; its frames are already one series, got {str(run)!r}")
+    if fmt == "vtp" and args.to == "xdmf" and \
+            (run / "frames.pvd").read_text(encoding="utf-8").find(".vtm\"") >= 0:
+        raise SceneError("--to", f"xdmf takes a run of one thread; this one holds several "
+                                 f"(frames/*.vtm), whose frames are already one series "
+                                 f"(--to vtu converts them), got {str(run)!r}")
     if fmt == args.to:
         raise SceneError("--to", f"must differ from the run's own frame format, got {args.to!r} "
                                  f"for a run written as {fmt}")

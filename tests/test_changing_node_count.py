@@ -411,10 +411,37 @@ def test_convert_carries_each_frames_point_count(runs, tmp_path):
     assert reader.read()[0].n_points == 37
 
 
-def test_convert_refuses_a_run_of_several_threads_in_one_line(runs, tmp_path, capsys):
-    assert cli(["convert", str(runs["threads"]), "--to", "vtu", "--out", str(tmp_path / "u")]) == 2
+def test_convert_of_several_threads_to_vtu_keeps_each_threads_point_count(runs, tmp_path):
+    """A run of several threads -> .vtu: a .vtm per frame with a block per thread, by name,
+    each thread's files with its own point count in every frame."""
+    import meshio
+    import pyvista as pv
+
+    assert cli(["convert", str(runs["threads"]), "--to", "vtu", "--out", str(tmp_path / "u"), "--quiet"]) == 0
+    from filament.output.vtk import read_pvd
+
+    entries = read_pvd(tmp_path / "u" / "frames_vtu.pvd")
+    assert [e["timestep"] for e in entries] == pytest.approx(TIMES)
+    for i, (e, t) in enumerate(zip(entries, TIMES)):
+        frame = pv.read(tmp_path / "u" / e["file"])
+        assert frame.keys() == list(THREAD_COUNTS)
+        for k, (name, counts) in enumerate(THREAD_COUNTS.items()):
+            assert frame[name].keys() == ["thread", "skeins"]
+            _check_thread(frame[name]["thread"], counts[i], t, k)
+            assert frame[name]["thread"].n_cells == counts[i] - 1
+            assert frame[name]["skeins"].n_points == 2
+            mesh = meshio.read(tmp_path / "u" / "vtu" / name / f"thread_{i:06d}.vtu")
+            assert mesh.points.shape == (counts[i], 3)
+    reader = pv.get_reader(tmp_path / "u" / "frames_vtu.pvd")
+    reader.set_active_time_value(TIMES[1])
+    assert [reader.read()[0][name]["thread"].n_points for name in THREAD_COUNTS] == [37, 20, 37]
+
+
+def test_convert_of_several_threads_to_xdmf_is_refused_in_one_line(runs, tmp_path, capsys):
+    assert cli(["convert", str(runs["threads"]), "--to", "xdmf", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("error: run holds several threads")
+    assert len(err) == 1 and err[0].startswith("error: --to xdmf takes a run of one thread")
+    assert not (tmp_path / "x").exists()
 
 
 # --------------------------------------------------------------------------- filament render
@@ -513,12 +540,16 @@ def _check_seen(seen: dict, n: int, t: float, k: int = 0) -> None:
 @needs_pvpython
 def test_pvpython_reads_every_frame_with_its_point_count(runs, tmp_path):
     """Debian's ParaView: the .pvd of one thread (blocks thread, skeins, spheres), the
-    XDMF series (XDMF Reader: blocks thread, skeins) and the .pvd of several threads (a
-    block per thread, each with those three), every frame with its own point count."""
+    XDMF series (XDMF Reader: blocks thread, skeins), the .pvd of several threads (a
+    block per thread, each with those three) and those converted to .vtu, every frame with
+    its own point count."""
     script = tmp_path / "probe.py"
     script.write_text(PROBE)
+    for kind in ("xdmf", "threads"):
+        assert cli(["convert", str(runs[kind]), "--to", "vtu", "--out", str(tmp_path / kind), "--quiet"]) == 0
     paths = [str(runs["vtp"] / "frames.pvd"), str(runs["xdmf"] / "frames.xdmf"),
-             str(runs["threads"] / "frames.pvd")]
+             str(runs["threads"] / "frames.pvd"), str(tmp_path / "xdmf" / "frames_vtu.pvd"),
+             str(tmp_path / "threads" / "frames_vtu.pvd")]
     r = subprocess.run(_xvfb(["pvpython", str(script), *paths]), capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
@@ -531,11 +562,15 @@ def test_pvpython_reads_every_frame_with_its_point_count(runs, tmp_path):
         for frame in (vtp, xdmf):
             _check_seen(frame["thread"], n, t)
             assert frame["skeins"]["points"] == 2
-        threads = seen[paths[2]]["frames"][i]
-        assert list(threads) == list(THREAD_COUNTS)
-        for k, (name, counts) in enumerate(THREAD_COUNTS.items()):
-            assert list(threads[name]) == ["thread", "skeins", "spheres"]
-            _check_seen(threads[name]["thread"], counts[i], t, k)
+        vtu = seen[paths[3]]["frames"][i]
+        assert list(vtu) == ["thread", "skeins"]
+        _check_seen(vtu["thread"], n, t)
+        for path, parts in ((paths[2], ["thread", "skeins", "spheres"]), (paths[4], ["thread", "skeins"])):
+            threads = seen[path]["frames"][i]
+            assert list(threads) == list(THREAD_COUNTS)
+            for k, (name, counts) in enumerate(THREAD_COUNTS.items()):
+                assert list(threads[name]) == parts
+                _check_seen(threads[name]["thread"], counts[i], t, k)
 
 
 def _pvbatch(args, timeout=300):
