@@ -576,7 +576,9 @@ def test_pvpython_reads_every_frame_with_its_point_count(runs, tmp_path):
 def _pvbatch(args, timeout=300):
     cmd = _xvfb(["pvbatch", str(REPO / "viz" / "paraview_render.py"), *map(str, args)])
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
-    if r.returncode == 134:     # pvbatch lost its X server to another one starting: once more
+    if r.returncode and not any(line.startswith("error:") for line in r.stderr.splitlines()):
+        # not the script's own refusal: pvbatch lost its X server to another one starting
+        # (status 134), or xvfb-run could not start one; once more
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
     return r
 
