@@ -107,6 +107,13 @@ def _read_h5_group(g) -> dict:
             "field_data": field_data}
 
 
+def _xdmf_frame(h5, key: str) -> dict:
+    """The frame stored under ``key`` in an open ``frames.h5``, as :func:`read_frame_arrays`."""
+    thread = _read_h5_group(h5["thread"][key])
+    skeins = _read_h5_group(h5["skeins"][key]) if key in h5.get("skeins", {}) else None
+    return {"t": float(h5["thread"][key].attrs["t"]), "thread": thread, "skeins": skeins}
+
+
 # --------------------------------------------------------------------------- common
 def frame_times(run_path: str | Path) -> np.ndarray:
     """Simulated times (s) of the frames of a run, in order."""
@@ -141,10 +148,7 @@ def read_frame_arrays(run_path: str | Path, index: int) -> dict:
         import h5py
 
         with h5py.File(run_path / "frames.h5", "r") as h5:
-            key = _xdmf_keys(h5)[index]
-            thread = _read_h5_group(h5["thread"][key])
-            skeins = _read_h5_group(h5["skeins"][key]) if key in h5.get("skeins", {}) else None
-            return {"t": float(h5["thread"][key].attrs["t"]), "thread": thread, "skeins": skeins}
+            return _xdmf_frame(h5, _xdmf_keys(h5)[index])
     raise FileNotFoundError(f"{run_path} has no frames (frames.pvd or frames.xdmf)")
 
 

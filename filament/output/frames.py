@@ -15,20 +15,24 @@ PARTS = {0: "thread", 1: "skeins", 2: "spheres"}
 
 
 class XdmfPart:
-    """The ``thread`` or ``skeins`` part of frame ``index`` of an XDMF series
-    (``frames.xdmf`` + ``frames.h5``), read when :meth:`read` is called."""
+    """The ``thread`` or ``skeins`` part of the frame stored as ``key`` (``"000123"``) in an
+    XDMF series (``frames.xdmf`` + ``frames.h5``), read when :meth:`read` is called."""
 
-    def __init__(self, run: Path, index: int, part: str):
-        self.run, self.index, self.part = Path(run), int(index), part
+    def __init__(self, run: Path, key: str, part: str):
+        self.run, self.key, self.part = Path(run), key, part
 
     def read(self):
         """The part as a :class:`pyvista.PolyData` (as :func:`filament.load_run` gives it)."""
-        from ..runs import frame_multiblock, read_frame_arrays
+        import h5py
 
-        return frame_multiblock(read_frame_arrays(self.run, self.index))[self.part]
+        from ..runs import _xdmf_frame, frame_multiblock
+
+        with h5py.File(self.run / "frames.h5", "r") as h5:
+            arrays = _xdmf_frame(h5, self.key)
+        return frame_multiblock(arrays)[self.part]
 
     def __repr__(self) -> str:
-        return f"XdmfPart({str(self.run)!r}, {self.index}, {self.part!r})"
+        return f"XdmfPart({str(self.run)!r}, {self.key!r}, {self.part!r})"
 
 
 def read_part(pv, part):
@@ -45,10 +49,15 @@ def load_frames(run: Path) -> list[dict]:
     """
     run = Path(run)
     if not (run / "frames.pvd").is_file() and (run / "frames.xdmf").is_file():
-        from ..runs import frame_times
+        import h5py
 
-        return [{"t": float(t), "thread": XdmfPart(run, i, "thread"), "skeins": XdmfPart(run, i, "skeins")}
-                for i, t in enumerate(frame_times(run))]
+        from ..runs import _xdmf_keys
+
+        with h5py.File(run / "frames.h5", "r") as h5:   # the complete frames, in order
+            keys = _xdmf_keys(h5)
+            times = [float(h5["thread"][k].attrs["t"]) for k in keys]
+        return [{"t": t, "thread": XdmfPart(run, k, "thread"), "skeins": XdmfPart(run, k, "skeins")}
+                for k, t in zip(keys, times)]
     frames: dict[float, dict] = {}
     for e in read_pvd(run / "frames.pvd"):
         path = run / e["file"]
