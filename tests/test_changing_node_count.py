@@ -491,7 +491,7 @@ def test_filament_render_of_an_xdmf_series_is_that_of_the_vtp_series(runs, tmp_p
 # --------------------------------------------------------------------------- ParaView
 PROBE = textwrap.dedent("""
     import json, sys
-    from paraview.simple import OpenDataFile, XDMFReader, servermanager
+    from paraview.simple import OpenDataFile, XDMFReader, Xdmf3ReaderT, servermanager
 
     def tree(d):
         if d is None:
@@ -514,14 +514,17 @@ PROBE = textwrap.dedent("""
 
     result = {}
     for path in sys.argv[1:]:
-        r = XDMFReader(FileNames=[path]) if path.endswith(".xdmf") else OpenDataFile(path)
-        r.UpdatePipelineInformation()
-        times = list(r.TimestepValues)
-        frames = []
-        for t in times:
-            r.UpdatePipeline(t)
-            frames.append(tree(servermanager.Fetch(r)))
-        result[path] = {"times": times, "frames": frames}
+        readers = {"": XDMFReader(FileNames=[path]) if path.endswith(".xdmf") else OpenDataFile(path)}
+        if path.endswith(".xdmf"):      # also ParaView's default reader for .xdmf
+            readers["xdmf3"] = Xdmf3ReaderT(FileName=[path])
+        for label, r in readers.items():
+            r.UpdatePipelineInformation()
+            times = list(r.TimestepValues)
+            frames = []
+            for t in times:
+                r.UpdatePipeline(t)
+                frames.append(tree(servermanager.Fetch(r)))
+            result[path + label] = {"times": times, "frames": frames}
     print("JSON" + json.dumps(result))
 """)
 
@@ -540,7 +543,8 @@ def _check_seen(seen: dict, n: int, t: float, k: int = 0) -> None:
 @needs_pvpython
 def test_pvpython_reads_every_frame_with_its_point_count(runs, tmp_path):
     """Debian's ParaView: the .pvd of one thread (blocks thread, skeins, spheres), the
-    XDMF series (XDMF Reader: blocks thread, skeins), the .pvd of several threads (a
+    XDMF series (XDMF Reader: blocks thread, skeins; the Xdmf3 reader: unnamed blocks,
+    skeins first), the .pvd of several threads (a
     block per thread, each with those three) and those converted to .vtu, every frame with
     its own point count."""
     script = tmp_path / "probe.py"
@@ -554,7 +558,7 @@ def test_pvpython_reads_every_frame_with_its_point_count(runs, tmp_path):
                        timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     seen = json.loads(r.stdout.split("JSON", 1)[1])
-    for path in paths:
+    for path in paths + [paths[1] + "xdmf3"]:
         assert seen[path]["times"] == pytest.approx(TIMES)
     for i, (t, n) in enumerate(zip(TIMES, COUNTS)):
         vtp, xdmf = seen[paths[0]]["frames"][i], seen[paths[1]]["frames"][i]
@@ -562,6 +566,9 @@ def test_pvpython_reads_every_frame_with_its_point_count(runs, tmp_path):
         for frame in (vtp, xdmf):
             _check_seen(frame["thread"], n, t)
             assert frame["skeins"]["points"] == 2
+        xdmf3 = seen[paths[1] + "xdmf3"]["frames"][i]
+        assert len(xdmf3) == 2
+        _check_seen(list(xdmf3.values())[1], n, t)
         vtu = seen[paths[3]]["frames"][i]
         assert list(vtu) == ["thread", "skeins"]
         _check_seen(vtu["thread"], n, t)
