@@ -6,7 +6,8 @@ here are written through the writers' own calls, as the engine makes them
 thread) and as a scene of several threads does (``ThreadFrameSeries.write(frames)``), with
 20, 37 and 80 points in successive frames, and read back by pyvista, ``load_run``,
 ``filament convert``, ``filament render``, Debian's ParaView (pvpython) and
-viz/paraview_render.py (pvbatch).
+viz/paraview_render.py (pvbatch); also resumed, killed and rebuilt series, skeins depleted
+one by one, and ``filament run`` with the engine's frames re-gridded between frames.
 """
 from __future__ import annotations
 
@@ -31,6 +32,7 @@ COUNTS = [20, 37, 80]                  # one thread: its points in frames 0, 1, 
 #: several threads: each one's points in frames 0, 1, 2 (c's does not change)
 THREAD_COUNTS = {"a": [20, 37, 80], "b": [80, 20, 37], "c": [37, 37, 37]}
 ARRAYS = ("arclength", "material_age", "tension", "curvature", "velocity", "drag")
+
 
 def _paraview(*tools):
     """Marks a test of Debian's ParaView: skipped, saying why, without one of ``tools``
@@ -352,7 +354,9 @@ def test_xdmf_killed_while_the_point_count_changes_resumes_whole(tmp_path):
                        if x.startswith("checkpoint")]
         if not checkpoints:
             continue
-        resume = checkpoints[-1] if kill % 2 == 0 or len(checkpoints) < 2 else checkpoints[len(checkpoints) // 2]
+        # from the last checkpoint, or from one in the middle
+        middle = kill % 2 == 1 and len(checkpoints) >= 2
+        resume = checkpoints[len(checkpoints) // 2] if middle else checkpoints[-1]
         series = open_frame_series(tmp_path, "xdmf", resume_at=resume, fsync=False)
         assert series.times == [1e-3 * k for k in range(round(resume / 1e-3) + 1)], "frames lost"
         series.close()
