@@ -1,7 +1,7 @@
-"""The frames of a run directory, as listed by its ``frames.pvd``.
+"""The frames of a run directory: those ``frames.pvd`` lists, or those of ``frames.xdmf``.
 
 Shared by the renderer (:mod:`filament.output.render`) and the plots
-(:mod:`filament.output.plots`), which read the same frame files.
+(:mod:`filament.output.plots`), which read the same frames.
 """
 from __future__ import annotations
 
@@ -9,18 +9,55 @@ from pathlib import Path
 
 from .vtk import read_pvd, read_vtm
 
-__all__ = ["load_frames", "read_vtm"]
+__all__ = ["load_frames", "read_vtm", "read_part", "XdmfPart"]
 
 PARTS = {0: "thread", 1: "skeins", 2: "spheres"}
 
 
+class XdmfPart:
+    """The ``thread`` or ``skeins`` part of the frame stored as ``key`` (``"000123"``) in an
+    XDMF series (``frames.xdmf`` + ``frames.h5``), read when :meth:`read` is called."""
+
+    def __init__(self, run: Path, key: str, part: str):
+        self.run, self.key, self.part = Path(run), key, part
+
+    def read(self):
+        """The part as a :class:`pyvista.PolyData` (as :func:`filament.load_run` gives it)."""
+        import h5py
+
+        from ..runs import _xdmf_frame, frame_multiblock
+
+        with h5py.File(self.run / "frames.h5", "r") as h5:
+            arrays = _xdmf_frame(h5, self.key)
+        return frame_multiblock(arrays)[self.part]
+
+    def __repr__(self) -> str:
+        return f"XdmfPart({str(self.run)!r}, {self.key!r}, {self.part!r})"
+
+
+def read_part(pv, part):
+    """The mesh of one part of a frame: a frame file, or an :class:`XdmfPart`."""
+    return part.read() if isinstance(part, XdmfPart) else pv.read(part)
+
+
 def load_frames(run: Path) -> list[dict]:
-    """One dict per frame, in time order: ``t`` and the files of its parts (``thread``, ``skeins``).
+    """One dict per frame, in time order: ``t`` and the files of its parts (``thread``, ``skeins``;
+    for an XDMF series, :class:`XdmfPart` objects, read with :func:`read_part`).
 
     A run of several threads (one ``.vtm`` per frame): ``thread`` and ``skeins`` are lists,
     one file per thread in the scene's order, and ``names`` the threads' names.
     """
     run = Path(run)
+    if not (run / "frames.pvd").is_file() and (run / "frames.xdmf").is_file():
+        import h5py
+
+        from ..runs import _xdmf_keys
+
+        with h5py.File(run / "frames.h5", "r") as h5:   # the complete frames, in order
+            keys = _xdmf_keys(h5)
+            times = [float(h5["thread"][k].attrs["t"]) for k in keys]
+        return [{"t": t, "thread": XdmfPart(run, k, "thread"), "skeins": XdmfPart(run, k, "skeins")}
+                for k, t in zip(keys, times)]
     frames: dict[float, dict] = {}
     for e in read_pvd(run / "frames.pvd"):
         path = run / e["file"]
