@@ -102,7 +102,8 @@ def run_scene(scene: Scene, out: str | Path | None = None, *, resume: bool = Fal
     written (exit 5; a summary with status ``io_error`` is written if there is room).
     """
     info = provenance(command)
-    run_dir = RunDirectory(out or scene.output.dir, resume=resume, force=force)
+    run_dir = RunDirectory(out or scene.output.dir, resume=resume, force=force,
+                           field="--out" if out else "output.dir")
     try:
         return _run(scene, run_dir, resume, quiet, info)
     finally:

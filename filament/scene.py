@@ -59,6 +59,7 @@ import functools
 import hashlib
 import json
 import math
+import os
 import re
 import tomllib
 import warnings
@@ -767,20 +768,51 @@ def load_scene(path: str | Path, overrides: list[str] | None = None) -> Scene:
     except UnicodeDecodeError as exc:
         raise SceneError("scene", f"file must be UTF-8 text (TOML), got byte 0x{raw[exc.start]:02x} "
                                   f"at offset {exc.start} of {str(path)!r}") from None
+    # a byte-order mark (some Windows editors write one) is not TOML, but harmless
+    text = text.removeprefix("\ufeff")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError("scene", f"file is not valid TOML ({exc}), got {str(path)!r}") from None
+    except RecursionError:
+        raise SceneError("scene", f"file nests arrays or tables too deeply (at most {MAX_NESTING} "
+                                  f"levels), got {str(path)!r}") from None
+    _check_nesting(data, "")
     if overrides:
         data = apply_overrides(data, overrides)
     return parse_scene(data, source=str(path), base_dir=path.parent)
 
 
-def _parse_value(text: str):
+def _parse_value(text: str, key: str = "--set"):
     try:
-        return tomllib.loads(f"v = {text}")["v"]
+        value = tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text  # a bare word such as extension or t_end
+    except RecursionError:
+        raise SceneError(key, f"nests arrays or tables too deeply (at most {MAX_NESTING} levels), "
+                              f"got a value of {len(text)} characters") from None
+    _check_nesting(value, key)
+    return value
+
+
+#: the deepest nesting of arrays and tables a scene may have (a scene's own values nest a
+#: handful of levels: the points of a thread in a [[threads]] entry)
+MAX_NESTING = 32
+
+
+def _check_nesting(value, path: str) -> None:
+    """Refuse values nested deeper than :data:`MAX_NESTING` (walked without recursion, so
+    a deep value cannot exhaust the stack here or in the checks after)."""
+    stack = [(value, path, 0)]
+    while stack:
+        v, where, depth = stack.pop()
+        if depth > MAX_NESTING:
+            raise SceneError(where or "scene", f"nests arrays or tables too deeply (at most "
+                                               f"{MAX_NESTING} levels), got more")
+        if isinstance(v, dict):
+            stack.extend((x, f"{where}.{k}" if where else str(k), depth + 1) for k, x in v.items())
+        elif isinstance(v, (list, tuple)):
+            stack.extend((x, where, depth + 1) for x in v)
 
 
 def _set_path(data: dict, key: str, value, item: str) -> None:
@@ -807,7 +839,7 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
         if "=" not in item:
             raise SceneError("--set", f"expects section.key=value, got {item!r}")
         key, value = item.split("=", 1)
-        _set_path(data, key, _parse_value(value.strip()), item)
+        _set_path(data, key, _parse_value(value.strip(), key.strip() or "--set"), item)
     return data
 
 
@@ -931,6 +963,8 @@ def parse_scene(data: dict, source: str = "", base_dir: Path | None = None, *,
 
     ``_thread_entry``: one ``[[threads]]`` entry's scene, whose checks that concern every
     thread together are made once for the scene (:func:`_parse_threads`)."""
+    if not _thread_entry:
+        _check_nesting(data, "")
     if isinstance(data, dict) and "threads" in data:
         return _parse_threads(data, source, base_dir)
     top = _Section(data, "")
@@ -945,7 +979,10 @@ def parse_scene(data: dict, source: str = "", base_dir: Path | None = None, *,
         parser = _TABLE_PARSERS.get(f.name)
         parts[f.name] = parser(s, parts, base_dir) if parser else _read_table(s, globals()[f.type])
     if not parts["output"].dir and "dir" not in (data.get("output") or {}):
+        check_folder_name("name", parts["name"])
         parts["output"] = replace(parts["output"], dir=f"out/{parts['name']}")
+    else:
+        check_folder_name("output.dir", parts["output"].dir)
     top.used.update(OTHER_COMMAND_TABLES)
     top.finish()
     parts["numerics"] = _resolve_steps(parts["numerics"], parts["run"])
@@ -1254,6 +1291,11 @@ def _parse_peel(s: _Section, path: str, fluid: Fluid, thread: Thread, R0: float)
     # SPEC section 2: P is the ratio of the chosen drag scale to the peel force
     scale = sphere_drag_np(mu, R0) if drag == "skein" else thread_drag_scale_np(mu, thread.length)
     alpha = peel_coefficient_np(P, m, scale, vs)
+    if not (math.isfinite(scale) and scale > 0.0) or (
+            not math.isfinite(alpha) and math.isfinite(peel_coefficient_np(P, m, scale / mu, vs))):
+        # the drag scale mu x size overflows (or underflows): the viscosity is to blame
+        raise SceneError("fluid.viscosity", f"must give a finite drag scale for {path} "
+                                            f"(drag = {drag!r}: {scale:g}), got {mu:g}")
     if not (math.isfinite(alpha) and alpha > 0.0):
         raise SceneError(f"{path}.force_ratio", f"must give a positive finite peel coefficient, "
                                                 f"got alpha = {alpha:g} from {P:g}")
@@ -1282,6 +1324,35 @@ def _end_positions(th: Thread) -> tuple[np.ndarray, np.ndarray]:
     # the chord of an arc is turned by half the arc angle from the end tangents; only its
     # length matters for the overlap checks below
     return head - chord * t, head
+
+
+#: the longest name of one folder or file in a path, in bytes (NAME_MAX of Linux, macOS
+#: and Windows file systems)
+NAME_MAX = 255
+
+
+def check_folder_name(field_name: str, path: str) -> None:
+    """Refuse a folder path no file system accepts: empty, with a NUL character, or with
+    a component longer than :data:`NAME_MAX` bytes (``name`` makes the folder out/<name>)."""
+    if not isinstance(path, str):
+        raise SceneError(field_name, f"must be a string, got {_describe(path)}")
+    if not path.strip():
+        hint = {"name": "a name for the run folder out/<name>",
+                "output.dir": "a folder (leave output.dir out for out/<name>)"}.get(field_name, "a folder")
+        raise SceneError(field_name, f"must name {hint}, got {path!r}")
+    if "\0" in path:
+        raise SceneError(field_name, f"must not contain a NUL character, got {_describe(path)}")
+    for part in re.split(r"[/\\]", path):
+        size = len(os.fsencode(part)) if part else 0
+        if size > NAME_MAX:
+            raise SceneError(field_name, f"has a folder name of {size} bytes; a file system takes "
+                                         f"at most {NAME_MAX}, got {_describe(path)}")
+
+
+#: the longest interval between outputs (frames, rows, checkpoints), in run.t_end: a longer
+#: one writes what run.t_end would (the first and the last), and its count of steps must
+#: stay an integer
+MAX_INTERVAL = 1e6
 
 
 def _check_consistency(scene: Scene, thread_entry: bool = False) -> None:
@@ -1331,6 +1402,13 @@ def _check_consistency(scene: Scene, thread_entry: bool = False) -> None:
     if scene.numerics.dt > scene.run.t_end:
         raise SceneError("numerics.dt", f"must not exceed run.t_end ({scene.run.t_end:g} s), "
                                         f"got {scene.numerics.dt:g}")
+    for name, v in (("output.every", scene.output.every),
+                    ("output.history_every", scene.output.history_every),
+                    ("numerics.checkpoint_every", scene.numerics.checkpoint_every)):
+        if v > MAX_INTERVAL * scene.run.t_end:
+            raise SceneError(name, f"must be at most {MAX_INTERVAL:g} x run.t_end "
+                                   f"({MAX_INTERVAL * scene.run.t_end:g} s; any interval beyond "
+                                   f"run.t_end writes only the first and the last), got {v:g}")
     if scene.output.every > 0 and scene.output.every < scene.numerics.dt * (1 - 1e-12):
         raise SceneError("output.every", f"must be 0 or at least numerics.dt ({scene.numerics.dt:g} s), "
                                          f"got {scene.output.every:g}")

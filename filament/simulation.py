@@ -6,13 +6,23 @@ which a scene needs.
 """
 from __future__ import annotations
 
-from .scene import Scene
+from .scene import Scene, SceneError
 
 __all__ = ["check_scene", "simulate", "stepper"]
 
 
+#: the most fixed steps a run may take (run.t_end / numerics.dt): beyond it a run would
+#: take days, or its count of steps would not fit the stepper's integers
+MAX_STEPS = 1e9
+
+
 def check_scene(scene: Scene) -> None:
     """Refusals specific to the full model, before any file is written."""
+    nm, t_end = scene.numerics, scene.run.t_end
+    if nm.rtol is None and t_end / nm.dt > MAX_STEPS:
+        raise SceneError("numerics.dt", f"must give at most {MAX_STEPS:.0e} steps to run.t_end "
+                                        f"({t_end:g} s), got {nm.dt:g} s: {t_end / nm.dt:.3g} steps; "
+                                        "raise numerics.dt or lower run.t_end")
     if scene.threads:
         from .multi import check_scene as check_threads
 

@@ -85,6 +85,16 @@ SET_CASES = [
     (PINNED_SKEIN, ["thread.angle=45"], "thread.angle"),
     (PINNED_SKEIN, ['thread.angle="45 grad"'], "thread.angle"),
     (PINNED_SKEIN, ["thread.shape=arc", "thread.arc_angle=400deg"], "thread.arc_angle"),
+    (PINNED_SKEIN, ["output.every=1e308"], "output.every"),
+    (PINNED_SKEIN, ["output.history_every=1e308"], "output.history_every"),
+    (PINNED_SKEIN, ["numerics.checkpoint_every=1e308"], "numerics.checkpoint_every"),
+    (PINNED_SKEIN, ["fluid.viscosity=1e308"], "fluid.viscosity"),
+    (PINNED_SKEIN, ['output.dir=""'], "output.dir"),
+    (PINNED_SKEIN, ['output.dir="out/a\\u0000b"'], "output.dir"),
+    (PINNED_SKEIN, ['output.dir="out/' + "x" * 300 + '"'], "output.dir"),
+    (PINNED_SKEIN, ['name=" "'], "name"),
+    (PINNED_SKEIN, ["thread.points=" + "[" * 2000 + "]" * 2000], "thread.points"),
+    (PINNED_SKEIN, ["thread.points=" + "[" * 40 + "]" * 40], "thread.points"),
 ]
 
 
@@ -159,7 +169,7 @@ def test_bad_scene_file(path, capsys, tmp_path):
 
 
 @pytest.mark.parametrize("text, sets, field", SET_CASES,
-                         ids=[" ".join(c[1]) for c in SET_CASES])
+                         ids=[" ".join(c[1])[:60] for c in SET_CASES])
 def test_bad_setting(text, sets, field, capsys, tmp_path):
     scene = tmp_path / "scene.toml"
     scene.write_text(text)

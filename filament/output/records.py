@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import datetime
+import errno
 import io
 import json
 import math
@@ -224,6 +225,34 @@ def _remove_run_output(path: Path) -> None:
     _remove_if(path / "checkpoints", _CHECKPOINT_FILE.match)
 
 
+def check_folder_path(path: Path, field: str = "--out") -> None:
+    """Refuse (SceneError on ``field``) an output path that names a file, or lies under one."""
+    for p in (path, *path.parents):
+        if p.exists() or p.is_symlink():
+            if not p.is_dir():
+                if p == path:
+                    raise SceneError(field, f"must be a folder, got the file {str(p)!r}")
+                raise SceneError(field, f"must be a folder, got {str(path)!r} under the file {str(p)!r}")
+            return
+
+
+#: errors of making a folder that say the path is wrong, not the disk
+_BAD_PATH_ERRNOS = (errno.ENOENT, errno.ENOTDIR, errno.ENAMETOOLONG, errno.EINVAL, errno.ELOOP,
+                    errno.EEXIST)
+
+
+def make_folder(path: Path, field: str = "--out") -> None:
+    """``mkdir -p path``; a path that cannot be a folder is SceneError on ``field`` (exit 2),
+    a disk or permission failure stays an OSError naming the folder (exit 5)."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        if exc.errno in _BAD_PATH_ERRNOS:
+            raise SceneError(field, f"must be a folder that can be made, got {str(path)!r} "
+                                    f"({exc.strerror})") from None
+        raise
+
+
 class RunDirectory:
     """The output folder of one run.
 
@@ -235,12 +264,16 @@ class RunDirectory:
     end (it releases the lock).
     """
 
-    def __init__(self, path: str | Path, *, resume: bool = False, force: bool = False):
+    def __init__(self, path: str | Path, *, resume: bool = False, force: bool = False,
+                 field: str = "--out"):
+        from ..scene import check_folder_name
+
+        check_folder_name(field, str(path))
         self.path = Path(path)
+        self.field = field
         self.resume = resume
         self.force = force
-        if self.path.exists() and not self.path.is_dir():
-            raise SceneError("--out", f"must be a folder, got the file {str(self.path)!r}")
+        check_folder_path(self.path, field)
         self.lock = RunLock(self.path)
         if self.path.is_dir():
             self.lock.acquire()  # a live run in this folder is named before anything else
@@ -263,7 +296,7 @@ class RunDirectory:
     def create(self) -> "RunDirectory":
         """Make the folder, take its lock, with ``force`` delete the old run's files, and
         mark the folder as a run folder (:data:`RUN_MARKER`)."""
-        self.path.mkdir(parents=True, exist_ok=True)
+        make_folder(self.path, self.field)
         self.lock.acquire()
         if self.force and not self.resume:
             _remove_run_output(self.path)
@@ -395,9 +428,11 @@ def prepare_result_folder(path: str | Path, *, force: bool, command: str,
     unrelated folder, nor deletes files a user added to a result folder.  The lock file
     of the study that holds the folder (:class:`RunLock`) does not count as a result.
     """
+    from ..scene import check_folder_name
+
+    check_folder_name("--out", str(path))
     path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise SceneError("--out", f"must be a folder, got the file {str(path)!r}")
+    check_folder_path(path)
     # hidden names (the markers) last: a message names a file the user can see
     entries = sorted((p.name for p in path.iterdir() if p.name != RunLock.NAME),
                      key=lambda n: (n.startswith("."), n)) if path.is_dir() else []
@@ -420,7 +455,7 @@ def prepare_result_folder(path: str | Path, *, force: bool, command: str,
                 shutil.rmtree(p)
             else:
                 p.unlink()
-    path.mkdir(parents=True, exist_ok=True)
+    make_folder(path)
     stamp = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     write_text_atomic(path / MARKER, f"{command}\n{stamp}\n")
     return path

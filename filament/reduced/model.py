@@ -228,7 +228,23 @@ def check_scene(scene: Scene) -> ReducedScene:
         raise SceneError("flow.time", "cannot be combined with a tilted thread in the reduced model "
                                       "(cases C and D tilted are solved for a steady flow); align the "
                                       "thread with the stretching axis or use a steady flow")
+    every, t_end = scene.output.every, scene.run.t_end
+    if every > 0 and t_end / every > MAX_ROWS:
+        t_stop = t_end
+        if scene.run.stop == "depleted" and scene.flow.time is None and \
+                not getattr(rs.case, "time_dependent", False):
+            t_dep = unravel_times(rs.case).t_dep
+            t_stop = t_end if t_dep is None else min(t_end, t_dep)
+        if t_stop / every > MAX_ROWS:
+            raise SceneError("output.every", f"must give at most {MAX_ROWS:.0e} rows of history.csv "
+                                             f"to {t_stop:g} s (run.t_end {t_end:g} s), got {every:g} s: "
+                                             f"{t_stop / every:.3g} rows; raise output.every or lower "
+                                             "run.t_end")
     return rs
+
+
+#: the most history rows a reduced run may write (run.t_end / output.every)
+MAX_ROWS = 1e7
 
 
 # --------------------------------------------------------------------------- trajectory
