@@ -104,3 +104,47 @@ def test_output_dir_with_an_overlong_name(capsys, tmp_path, monkeypatch):
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("error: output.dir ") and err.count("\n") == 1, err
     assert list(tmp_path.iterdir()) == []
+
+
+# ---- scenes the full model cannot resolve ----------------------------------------------
+TWO_SKEINS = REPO / "scenarios" / "paper" / "two_skeins.toml"
+
+
+@pytest.mark.parametrize("scene, sets, field, words", [
+    # the skein empties in 1.7e-7 s: inside the first of the 1e-4 s steps
+    (PINNED, ["flow.speed=1e6"], "numerics.dt", "1.67e-07 s"),
+    # a 3 um thread on a 5 um skein: its store goes in about 0.1 ms, a tenth of a step
+    (TWO_SKEINS, ["thread.radius=3e-6", "head.radius=5e-6"], "numerics.dt", "first depletion"),
+    # bending cannot act on a straight thread; at E dt / (mu h^4) ~ 1e18 round-off does
+    (PINNED, ["thread.bending_modulus=1e-3"], "thread.bending_modulus", "round-off"),
+    # a skein storing 1e102 m: the peeled length is below the stored one's round-off
+    (PINNED, ["head.radius=1e30"], "head.radius", "round-off"),
+], ids=["speed", "thin-thread-small-skein", "bending", "huge-skein"])
+def test_unresolvable_scenes_are_refused(capsys, tmp_path, scene, sets, field, words):
+    argv = ["run", scene, *FULL]
+    for s in sets:
+        argv += ["--set", s]
+    assert words in refused(capsys, tmp_path, argv, field)
+
+
+def test_the_same_scenes_resolved_are_accepted():
+    """Each refusal has a way out: a smaller step, an error-controlled one, a sane value."""
+    from filament.scene import load_scene
+    from filament.simulation import check_scene
+
+    for scene, sets in [(PINNED, ["flow.speed=1e6", "numerics.dt=1e-9", "run.t_end=1e-6"]),
+                        (PINNED, ["flow.speed=1e6", "numerics.rtol=1e-4"]),
+                        (TWO_SKEINS, ["thread.radius=3e-6", "head.radius=5e-6", "numerics.dt=1e-6"]),
+                        (PINNED, ["thread.bending_modulus=1e-12"]),
+                        (PINNED, ["head.radius=1e-3"])]:
+        check_scene(load_scene(scene, ["model=filament", "numerics.nodes=16", *sets]))
+
+
+def test_every_bundled_scene_passes_the_full_model_checks():
+    from filament.scene import load_scene, with_settings
+    from filament.simulation import check_scene
+
+    paths = sorted((REPO / "scenarios").rglob("*.toml"))
+    assert len(paths) >= 20
+    for p in paths:
+        check_scene(with_settings(load_scene(p), {"model": "filament"}))
