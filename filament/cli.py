@@ -8,7 +8,9 @@ Exit status: 0 done, 1 a run stopped early for a reason it reports, 2 bad input
 (including a refused output folder or resume), 3 numerical blow-up (non-finite value;
 last good state kept), 4 an ill-posed scene detected while running (compression
 without bending), 5 an output file could not be written (disk full, permissions; the
-message names the file, the simulated time and the last checkpoint).
+message names the file, the simulated time and the last checkpoint), 130 or 143 a run
+stopped by SIGINT (Ctrl-C) or SIGTERM (128 + the signal's number; a full-model run first
+writes a checkpoint where it stopped, and the message gives the ``--resume`` command).
 """
 from __future__ import annotations
 
@@ -65,6 +67,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_OK if exc.code == 0 else EXIT_BAD_INPUT
     args.command_line = ["filament", *argv]
     from .output.records import RunIOError
+    from .progress import RunInterrupted
     from .scene import SceneError
 
     try:
@@ -75,6 +78,9 @@ def main(argv: list[str] | None = None) -> int:
     except RunIOError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_IO_ERROR
+    except RunInterrupted as exc:
+        print(exc, file=sys.stderr)
+        return 128 + exc.signum
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

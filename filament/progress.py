@@ -22,6 +22,20 @@ import time
 ANNOUNCE_AFTER_S = 1.0
 
 
+class RunInterrupted(Exception):
+    """A run stopped by a signal (SIGINT, SIGTERM) after the checkpoint at its stop;
+    ``signum`` is the signal, ``t`` the simulated time of the stop (s)."""
+
+    def __init__(self, signum: int, t: float | None):
+        self.signum = signum
+        self.t = t
+        self.message = ""  # the one line the CLI prints; set by the runner
+        super().__init__(f"stopped by signal {signum}")
+
+    def __str__(self) -> str:
+        return self.message or super().__str__()
+
+
 class Progress:
     def __init__(self, total: float, *, quiet: bool = False, label: str = "t", unit: str = "s",
                  min_interval: float = 0.5):
@@ -37,6 +51,11 @@ class Progress:
         self._first = None
         self._tty = sys.stderr.isatty()
         self._closed = False
+        #: a signal asked the run to stop: its loop writes a checkpoint, then the next
+        #: :meth:`update` raises :class:`RunInterrupted`
+        self.stop_signal: int | None = None
+        self._stop_seen = False
+        self.t = 0.0
         if quiet:
             return
         if self._tty:
@@ -89,7 +108,18 @@ class Progress:
         self._start += took
         return took
 
+    @property
+    def stopping(self) -> bool:
+        """Whether a signal asked the run to stop.  The run loop asks before its report
+        and writes a checkpoint when told so; only then does :meth:`update` raise."""
+        if self.stop_signal is not None:
+            self._stop_seen = True
+        return self.stop_signal is not None
+
     def update(self, value: float, extra: str = "") -> None:
+        self.t = float(value)
+        if self._stop_seen:
+            raise RunInterrupted(self.stop_signal, self.t)
         if self.quiet:
             return
         value = min(float(value), self.total)

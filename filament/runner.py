@@ -8,15 +8,18 @@ the hash of the resolved scene).
 """
 from __future__ import annotations
 
+import contextlib
 import datetime
 import platform
 import shlex
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
 from .output.records import RunDirectory, RunIOError
-from .progress import Progress
+from .progress import Progress, RunInterrupted
 from .scene import Scene, SceneError, first_difference, load_scene, resolved_dict, scene_hash, with_settings
 
 
@@ -94,23 +97,80 @@ def _io_message(exc: RunIOError, run_dir: RunDirectory) -> str:
             f"last checkpoint: {ckpt}; {then}")
 
 
+#: the exit status of a run stopped by a signal: 128 + the signal's number (SIGINT 130,
+#: SIGTERM 143), as a shell reports a process the signal killed
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
 def run_scene(scene: Scene, out: str | Path | None = None, *, resume: bool = False,
-              force: bool = False, quiet: bool = True, command: list[str] | None = None) -> dict:
+              force: bool = False, quiet: bool = True, command: list[str] | None = None,
+              stop_on_signals: bool = False) -> dict:
     """Run ``scene`` and write its outputs to ``out``; return the summary dictionary.
 
     Raises SceneError for a bad request (exit 2) and RunIOError when a file cannot be
     written (exit 5; a summary with status ``io_error`` is written if there is room).
+    With ``stop_on_signals`` (the CLI), SIGINT or SIGTERM stops a full-model run at the
+    end of its current stretch of steps (to the next row, frame or checkpoint), after a
+    checkpoint there, with
+    :class:`~filament.progress.RunInterrupted` (a second signal stops at once, with
+    KeyboardInterrupt).
     """
     info = provenance(command)
     run_dir = RunDirectory(out or scene.output.dir, resume=resume, force=force,
                            field="--out" if out else "output.dir")
     try:
-        return _run(scene, run_dir, resume, quiet, info)
+        return _run(scene, run_dir, resume, quiet, info, stop_on_signals, command)
     finally:
         run_dir.close()
 
 
-def _run(scene: Scene, run_dir: RunDirectory, resume: bool, quiet: bool, info: dict) -> dict:
+@contextlib.contextmanager
+def _signals_stop(progress: Progress, enabled: bool):
+    """While the run steps, the first SIGINT or SIGTERM asks it to stop (the loop
+    checkpoints, then :meth:`Progress.update` raises); a second one stops at once."""
+    if not enabled or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        if progress.stop_signal is not None:
+            raise KeyboardInterrupt
+        progress.stop_signal = signum
+
+    old = {s: signal.signal(s, handler) for s in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _resume_command(command: list[str] | None, run_dir: RunDirectory) -> str:
+    """The command line that continues this run: the same one, with --resume for --force."""
+    argv = [str(a) for a in (command or ["filament", "run", "SCENE"]) if a != "--force"]
+    if "--out" not in argv and not any(a.startswith("--out=") for a in argv):
+        argv += ["--out", str(run_dir.path)]
+    if "--resume" not in argv:
+        argv.append("--resume")
+    return shlex.join(argv)
+
+
+def _interrupted_message(exc: RunInterrupted, run_dir: RunDirectory, scene: Scene,
+                         command: list[str] | None) -> str:
+    from .output.checkpoint import newest_checkpoint
+
+    name = signal.Signals(exc.signum).name
+    when = "before the first step" if exc.t is None else f"at simulated time t = {exc.t:.6g} s"
+    ckpt = newest_checkpoint(run_dir.checkpoint_dir) if run_dir.checkpoint_dir.is_dir() else "none"
+    if ckpt == "none":
+        return (f"stopped by {name} {when}; no checkpoint in {str(run_dir.path)!r} to resume "
+                f"from: run again with --force")
+    return (f"stopped by {name} {when}; checkpoint {ckpt} written in {str(run_dir.path)!r}; "
+            f"continue with: {_resume_command(command, run_dir)}")
+
+
+def _run(scene: Scene, run_dir: RunDirectory, resume: bool, quiet: bool, info: dict,
+         stop_on_signals: bool = False, command: list[str] | None = None) -> dict:
     if scene.model == "reduced":
         from .reduced import check_scene, simulate
     else:
@@ -126,10 +186,15 @@ def _run(scene: Scene, run_dir: RunDirectory, resume: bool, quiet: bool, info: d
         if not resume:
             run_dir.save_scene(scene)
         try:
-            summary = simulate(scene, run_dir, progress)
+            # the reduced model has no checkpoints: a signal stops it as any program
+            with _signals_stop(progress, stop_on_signals and scene.model != "reduced"):
+                summary = simulate(scene, run_dir, progress)
             progress.close(summary.get("stop_reason") or _stop_reason(scene, summary))
         finally:
             progress.close()
+    except RunInterrupted as exc:
+        exc.message = _interrupted_message(exc, run_dir, scene, command)
+        raise
     except RunIOError as exc:
         exc.message = _io_message(exc, run_dir)
         _write_io_summary(exc, scene, run_dir, info, time.perf_counter() - start)
@@ -186,7 +251,7 @@ def main(args) -> int:
     if args.model and args.model != scene.model:
         scene = with_settings(scene, {"model": args.model})
     summary = run_scene(scene, args.out, resume=args.resume, force=args.force, quiet=args.quiet,
-                        command=getattr(args, "command_line", None))
+                        command=getattr(args, "command_line", None), stop_on_signals=True)
     out = args.out or scene.output.dir
 
     def fmt(v):
