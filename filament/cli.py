@@ -5,7 +5,7 @@ Each subcommand lives in its own module with ``add_arguments(parser)`` and
 small scene starts quickly.
 
 Exit status: 0 done, 1 a run stopped early for a reason it reports, 2 bad input
-(including a refused output folder or resume), 3 numerical blow-up (non-finite value;
+(including a refused output folder or resume, and a scene too large for the memory), 3 numerical blow-up (non-finite value;
 last good state kept), 4 an ill-posed scene detected while running (compression
 without bending), 5 an output file could not be written (disk full, permissions; the
 message names the file, the simulated time and the last checkpoint), 130 or 143 a run
@@ -81,6 +81,12 @@ def main(argv: list[str] | None = None) -> int:
     except RunInterrupted as exc:
         print(exc, file=sys.stderr)
         return 128 + exc.signum
+    except MemoryError as exc:
+        # numpy says how much it asked for ("Unable to allocate 7.28 TiB for an array ...")
+        asked = str(exc) or "an allocation failed"
+        print(f"error: out of memory: {asked}; make the scene smaller (numerics.nodes, the "
+              f"threads, the output) or run it on a machine with more memory", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

@@ -76,6 +76,26 @@ def _check_resume(run_dir: RunDirectory, scene: Scene) -> None:
                                      "or start a new run (--force or another --out)")
 
 
+def _check_checkpoint(run_dir: RunDirectory, scene: Scene) -> None:
+    """The checkpoint to resume from holds this scene's state: the same arrays, of the
+    same shapes (a checkpoint copied from a run of another grid or thread count is not)."""
+    import numpy as np
+
+    from .output.checkpoint import find_checkpoint
+    from .simulation import stepper
+
+    path, state, _, _ = find_checkpoint(run_dir.checkpoint_dir)
+    for key, want in stepper(scene).state_dict().items():
+        if key == "birth" or key.endswith("/birth"):
+            continue   # the material record grows as the thread peels
+        got = state.get(key)
+        if got is None or np.shape(got) != np.shape(want):
+            there = "absent" if got is None else f"of shape {np.shape(got)}"
+            raise SceneError("--resume", f"{path.name} in {str(run_dir.path)!r} is not a checkpoint "
+                                         f"of this scene ({key} is {there} there, of shape "
+                                         f"{np.shape(want)} here); start the run again with --force")
+
+
 def _io_message(exc: RunIOError, run_dir: RunDirectory) -> str:
     from .output.checkpoint import newest_checkpoint
 
@@ -178,6 +198,8 @@ def _run(scene: Scene, run_dir: RunDirectory, resume: bool, quiet: bool, info: d
     check_scene(scene)  # model-specific refusals happen before any file is written
     if resume:
         _check_resume(run_dir, scene)
+        if scene.model != "reduced":
+            _check_checkpoint(run_dir, scene)
     info.update(scene_hash=scene_hash(scene), resumed=bool(resume))
     progress = Progress(scene.run.t_end, quiet=quiet)
     start = time.perf_counter()
@@ -206,6 +228,10 @@ def _run(scene: Scene, run_dir: RunDirectory, resume: bool, quiet: bool, info: d
         raise err from exc
     summary.setdefault("effects", scene.effects())
     summary["model"] = scene.model
+    # every summary says how the run ended (the reduced model does not report it)
+    summary.setdefault("status", "completed")
+    summary.setdefault("exit_status", 0)
+    summary.setdefault("stop_reason", _stop_reason(scene, summary))
     # the compile (or the load of numba's cache) is reported apart: compile_time_s
     summary["wall_time_s"] = (summary.get("wall_time_s", 0.0) + time.perf_counter() - start
                               - summary.get("compile_time_s", 0.0))

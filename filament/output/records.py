@@ -279,13 +279,27 @@ class RunDirectory:
             self.lock.acquire()  # a live run in this folder is named before anything else
         try:
             self._existing = [n for n in _RUN_FILES if (self.path / n).exists()]
+            checkpoints = self.path / "checkpoints"
+            has_checkpoint = checkpoints.is_dir() and any(
+                _CHECKPOINT_FILE.match(p.name) for p in checkpoints.iterdir())
             if resume:
-                if not (self.path / "checkpoints").is_dir():
-                    raise SceneError("--resume", f"found no checkpoint in {str(self.path)!r} to resume from")
+                if not checkpoints.is_dir():
+                    again = " (it stopped before its first checkpoint); start it again with --force" \
+                        if self._existing and is_run_folder(self.path) else ""
+                    raise SceneError("--resume", f"found no checkpoint in {str(self.path)!r} to "
+                                                 f"resume from{again}")
             elif self._existing and not is_run_folder(self.path):
                 raise SceneError("--out", f"{str(self.path)!r} holds {self._existing[0]} but is not a "
                                           f"filament run folder (no {RUN_MARKER}); --force replaces "
                                           "only a run filament wrote, so choose another folder")
+            elif self._existing and not force and not has_checkpoint:
+                if (self.path / "summary.json").is_file():
+                    raise SceneError("--out", f"{str(self.path)!r} already holds a run that finished "
+                                              "(summary.json) and has no checkpoint to resume; use "
+                                              "--force to replace it")
+                raise SceneError("--out", f"{str(self.path)!r} holds a run that stopped before its "
+                                          f"first checkpoint ({self._existing[0]}), so it cannot be "
+                                          "resumed; use --force to start it again")
             elif self._existing and not force:
                 raise SceneError("--out", f"{str(self.path)!r} already holds a run ({self._existing[0]}); "
                                  "use --resume to continue it or --force to replace it")
@@ -357,23 +371,13 @@ class HistoryWriter:
         self.path = Path(path)
         self.columns = list(columns)
         if resume_at is not None and self.path.exists():
-            kept = []
-            with open(self.path, newline="") as fh:
-                reader = csv.reader(fh)
-                header = next(reader, None)
-                if header != self.columns:
-                    raise SceneError("--resume", "history.csv columns differ from this scene's")
-                t_col = self.columns.index("t") if "t" in self.columns else 0
-                for row in reader:
-                    # a row cut short by the kill is dropped, whatever its time
-                    if len(row) != len(self.columns):
-                        continue
-                    try:
-                        t = float(row[t_col])
-                    except ValueError:
-                        continue
-                    if t <= resume_at:
-                        kept.append(row)
+            try:
+                kept = self._rows_until(resume_at)
+            except (UnicodeDecodeError, csv.Error) as exc:
+                why = "not text" if isinstance(exc, UnicodeDecodeError) else f"not CSV: {exc}"
+                raise SceneError("--resume", f"cannot read {str(self.path)!r} ({why}); its rows up "
+                                             "to the checkpoint are lost, so start the run again "
+                                             "with --force") from None
             buf = io.StringIO()
             w = csv.writer(buf, lineterminator="\n")
             w.writerow(self.columns)
@@ -385,6 +389,27 @@ class HistoryWriter:
                 self._fh = open(self.path, "w", newline="")
                 self._fh.write(",".join(self.columns) + "\n")
         self._writer = csv.writer(self._fh, lineterminator="\n")
+
+    def _rows_until(self, resume_at: float) -> list[list[str]]:
+        """The rows of the file with ``t <= resume_at`` (a row cut short is dropped)."""
+        kept = []
+        with open(self.path, newline="", encoding="utf-8") as fh:
+            reader = csv.reader(fh)
+            header = next(reader, None)
+            if header != self.columns:
+                raise SceneError("--resume", "history.csv columns differ from this scene's")
+            t_col = self.columns.index("t") if "t" in self.columns else 0
+            for row in reader:
+                # a row cut short by the kill is dropped, whatever its time
+                if len(row) != len(self.columns):
+                    continue
+                try:
+                    t = float(row[t_col])
+                except ValueError:
+                    continue
+                if t <= resume_at:
+                    kept.append(row)
+        return kept
 
     def write(self, row: Iterable[float]) -> None:
         with named_io(self.path):

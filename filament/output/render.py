@@ -675,8 +675,11 @@ def main(args) -> int:
     if args.plots and names:
         return _refuse("--plots: a run of several threads has no single L(t); plot "
                        "filament.load_run(RUN).thread_history(name) instead")
+    from .records import check_folder_path, make_folder
+
     out = Path(args.out) if args.out else run / "render"
-    out.mkdir(parents=True, exist_ok=True)
+    check_folder_path(out)
+    make_folder(out)
     writer = None
     if args.format == "mp4":
         try:

@@ -246,6 +246,16 @@ def read_pvd(path: str | Path) -> list[dict]:
     return out
 
 
+def _read_pvd_for_resume(path: Path) -> tuple[list[dict] | None, str | None]:
+    """(entries, None) of a readable .pvd; (None, what is wrong) of a damaged one."""
+    try:
+        return read_pvd(path), None
+    except (ET.ParseError, ValueError, TypeError) as exc:
+        return None, f"damaged ({type(exc).__name__})"
+    except OSError as exc:
+        return None, f"unreadable ({exc.strerror})"
+
+
 def _pvd_text(entries: Sequence[tuple[float, int, str]], names: Mapping[int, str] = PART_NAMES) -> str:
     rows = "".join(f'    <DataSet timestep="{t!r}" group="" part="{p}" name="{_xml_name(names.get(p, p))}" '
                    f'file="{f}"/>\n' for t, p, f in entries)
@@ -336,11 +346,17 @@ class FrameSeries:
         self.times: list[float] = []
         self._next = 0
         self._closed = False
-        if resume_at is not None and resume_entries is None and pvd and not self.pvd_path.exists():
-            # frames.pvd lost (deleted by hand): the frame files say what it listed
+        damage = None
+        if resume_at is not None and resume_entries is None and pvd and self.pvd_path.exists():
+            listed, damage = _read_pvd_for_resume(self.pvd_path)
+            if listed is not None:
+                resume_entries = listed
+        if resume_at is not None and resume_entries is None and pvd and (
+                damage or not self.pvd_path.exists()):
+            # frames.pvd lost (deleted by hand) or damaged: the frame files say what it listed
             resume_entries = _entries_from_files(self.frames_dir, folder, sphere_mesh)
-            if resume_entries:
-                print(f"resume: {self.pvd_path} was missing; rebuilt it from the "
+            if resume_entries or damage:
+                print(f"resume: {self.pvd_path} was {damage or 'missing'}; rebuilt it from the "
                       f"{sum(e['part'] == 0 for e in resume_entries)} frames in {self.frames_dir}",
                       file=sys.stderr)
         if resume_at is not None and (resume_entries is not None or self.pvd_path.exists()):
@@ -467,14 +483,15 @@ class ThreadFrameSeries:
         self.times: list[float] = []
         per_thread: dict[str, list[dict]] | None = None
         listed = None
+        damage = None
         if resume_at is not None and self.pvd_path.exists():
-            listed = read_pvd(self.pvd_path)
-        elif resume_at is not None:
-            # frames.pvd lost (deleted by hand): the .vtm files say what it listed
+            listed, damage = _read_pvd_for_resume(self.pvd_path)
+        if resume_at is not None and listed is None:
+            # frames.pvd lost (deleted by hand) or damaged: the .vtm files say what it listed
             listed = self._entries_from_vtm()
-            if listed:
-                print(f"resume: {self.pvd_path} was missing; rebuilt it from the {len(listed)} "
-                      f"frames in {self.frames_dir}", file=sys.stderr)
+            if listed or damage:
+                print(f"resume: {self.pvd_path} was {damage or 'missing'}; rebuilt it from the "
+                      f"{len(listed)} frames in {self.frames_dir}", file=sys.stderr)
         if listed is not None:
             # keep the frames up to t0 (as FrameSeries does), each thread's files with them
             t_keep = float(resume_at) * (1 + math.copysign(_RESUME_RTOL, resume_at)) + _RESUME_ATOL

@@ -534,11 +534,11 @@ def _run_members(scene: Scene, spec: EnsembleSpec, out: Path, model: str, settin
 
     done: dict[int, dict] = {}
     if resume:
-        old = json.loads((out / "ensemble_spec.json").read_text())
+        old = _read_spec(out / "ensemble_spec.json")
         if old != identity:
-            diff = sorted(k for k in identity if old.get(k) != identity[k])
             raise SceneError("--resume", f"the ensemble in {str(out)!r} differs from this one "
-                                         f"({', '.join(diff)}); use --force to start again")
+                                         f"({_spec_difference(old, identity)}); resume with the same "
+                                         "scene and ensemble, or use --force to start again")
         done = _read_done(out / "members.jsonl")
     else:
         write_json_atomic(out / "ensemble_spec.json", identity)
@@ -603,8 +603,44 @@ def _run_members(scene: Scene, spec: EnsembleSpec, out: Path, model: str, settin
     return rows
 
 
+def _read_spec(path: Path) -> dict:
+    """The ``ensemble_spec.json`` of the ensemble to resume; SceneError if it is damaged."""
+    try:
+        spec = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) else f"not JSON: {type(exc).__name__}"
+        raise SceneError("--resume", f"cannot read {str(path)!r} ({reason}); start the ensemble "
+                                     "again with --force") from None
+    if not isinstance(spec, dict):
+        raise SceneError("--resume", f"cannot read {str(path)!r} (not a JSON object); start the "
+                                     "ensemble again with --force")
+    return spec
+
+
+def _spec_difference(old: dict, new: dict) -> str:
+    """The first difference between two ensembles, in the user's words: a scene value
+    (``thread.length is 0.0001 there but 0.0002 now``) or an ensemble setting."""
+    from ..scene import first_difference, flatten
+
+    for k in new:
+        if old.get(k) == new[k]:
+            continue
+        if k == "scene_raw" and isinstance(old.get(k), dict):
+            key = first_difference(old[k], new[k])
+            if key is not None:
+                was, now = flatten(old[k]).get(key, "(absent)"), flatten(new[k]).get(key, "(absent)")
+                return f"the scene's {key} is {was!r} there but {now!r} now"
+        name = {"scene": "the scene's name"}.get(k, f"ensemble {k}")
+        return f"{name} is {old.get(k, '(absent)')!r} there but {new[k]!r} now"
+    return "its record lacks " + ", ".join(sorted(set(old) - set(new)) or ["nothing"])
+
+
 def _label(settings: dict) -> str:
     return ", ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}" for k, v in settings.items())
+
+
+#: the keys of a member's record in members.jsonl (besides member and settings)
+_MEMBER_KEYS = ("t50", "t_dep", "Lmax", "L", "status", "max_length_error", "wall_time_s")
 
 
 def _read_done(path: Path) -> dict[int, dict]:
@@ -615,12 +651,18 @@ def _read_done(path: Path) -> dict[int, dict]:
     done = {}
     if not path.is_file():
         return done
-    for line in path.read_text(encoding="utf-8").splitlines():
+    for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
         try:
             r = json.loads(line)
         except json.JSONDecodeError:
             continue
-        done[int(r["member"])] = r
+        # a line that is JSON but not a member's record (damage, an edit) is dropped too:
+        # that member runs again
+        if not (isinstance(r, dict) and isinstance(r.get("member"), int) and
+                isinstance(r.get("settings"), dict) and all(k in r for k in _MEMBER_KEYS) and
+                isinstance(r["status"], str) and isinstance(r["L"], list)):
+            continue
+        done[r["member"]] = r
     write_text_atomic(path, "".join(json.dumps(r) + "\n" for r in done.values()))
     return done
 
