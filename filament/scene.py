@@ -631,6 +631,10 @@ class _Section:
                 v = int(v)
             else:
                 raise SceneError(name, f"must be an integer, got {_describe(v)}")
+        if abs(v) > 2 ** 62:
+            limit = _range_text(lo, hi, False, False) if lo is not None or hi is not None \
+                else "must be an integer of at most 18 digits"
+            raise SceneError(name, f"{limit}, got an integer of {len(str(abs(v)))} digits")
         _check_range(name, v, lo, hi, False, False)
         return int(v)
 
@@ -646,7 +650,7 @@ class _Section:
         if not isinstance(v, str):
             raise SceneError(name, f"must be a string, got {_describe(v)}")
         if choices is not None and v not in choices:
-            raise SceneError(name, f"must be one of {', '.join(choices)}, got {v!r}")
+            raise SceneError(name, f"must be one of {', '.join(choices)}, got {_describe(v)[7:]}")
         return v
 
     def vector(self, key: str, default=_MISSING, *, size=3, unit=False) -> tuple:
@@ -1355,7 +1359,28 @@ def check_folder_name(field_name: str, path: str) -> None:
 MAX_INTERVAL = 1e6
 
 
+#: how far from the origin, in thread.length, a thread or a flow's centre may be: float64
+#: resolves a position there to 2e-8 thread lengths
+MAX_DISTANCE = 1e8
+
+
+def _check_distances(scene: Scene) -> None:
+    th = scene.thread
+    far = MAX_DISTANCE * th.length
+    places = [("thread.head_at", th.head_at)]
+    if th.shape == "points":
+        places += [(f"thread.points[{i}]", p) for i, p in enumerate(th.points)]
+    places += [("flow.origin", scene.flow.origin), ("flow.mouth", scene.flow.mouth)]
+    for name, x in places:
+        d = max(abs(float(c)) for c in x)
+        if d > far:
+            raise SceneError(name, f"must lie within {MAX_DISTANCE:g} x thread.length ({far:g} m) of "
+                                   f"the origin (float64 resolves the thread there to 2e-8 of its "
+                                   f"length), got a coordinate of {d:g} m")
+
+
 def _check_consistency(scene: Scene, thread_entry: bool = False) -> None:
+    _check_distances(scene)
     th = scene.thread
     tail, head = scene.tail, scene.head
     hd = scene.hydrodynamics

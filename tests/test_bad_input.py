@@ -95,6 +95,9 @@ SET_CASES = [
     (PINNED_SKEIN, ['name=" "'], "name"),
     (PINNED_SKEIN, ["thread.points=" + "[" * 2000 + "]" * 2000], "thread.points"),
     (PINNED_SKEIN, ["thread.points=" + "[" * 40 + "]" * 40], "thread.points"),
+    (PINNED_SKEIN, ["thread.head_at=[1e300, 0, 0]"], "thread.head_at"),
+    (PINNED_SKEIN, ["numerics.nodes=" + "9" * 40], "numerics.nodes"),
+    (PINNED_SKEIN, ['run.stop="' + "x" * 5000 + '"'], "run.stop"),
 ]
 
 
