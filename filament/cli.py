@@ -69,6 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     from .output.records import RunIOError
     from .progress import RunInterrupted
     from .scene import SceneError
+    from .studies.pool import WorkersDied
 
     try:
         return int(module.main(args) or 0)
@@ -78,9 +79,19 @@ def main(argv: list[str] | None = None) -> int:
     except RunIOError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_IO_ERROR
+    except WorkersDied as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_STOPPED
     except RunInterrupted as exc:
         print(exc, file=sys.stderr)
         return 128 + exc.signum
+    except OSError as exc:
+        # a study's result file (a run reports its own, with the simulated time): one line
+        # naming the file, exit 5 as for a run
+        where = exc.filename if exc.filename is not None else "an output file"
+        print(f"error: could not write {where} ({exc.strerror or type(exc).__name__}); free "
+              "space or choose a writable --out", file=sys.stderr)
+        return EXIT_IO_ERROR
     except MemoryError as exc:
         # numpy says how much it asked for ("Unable to allocate 7.28 TiB for an array ...")
         asked = str(exc) or "an allocation failed"

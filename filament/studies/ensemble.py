@@ -58,8 +58,8 @@ import json
 import math
 import os
 import platform
+import signal
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -529,8 +529,9 @@ def _run_members(scene: Scene, spec: EnsembleSpec, out: Path, model: str, settin
                  identity: dict, *, jobs: int, scheduler: str | None, resume: bool, frames: bool,
                  batch: int | None, quiet: bool) -> list[dict]:
     """The members not yet done, then the CSV, JSON and figures; ``out`` is held."""
-    from ..output.records import write_json_atomic
+    from ..output.records import named_io, write_json_atomic
     from ..progress import Progress
+    from .pool import StudyInterrupted, WorkersDied
 
     done: dict[int, dict] = {}
     if resume:
@@ -552,11 +553,12 @@ def _run_members(scene: Scene, spec: EnsembleSpec, out: Path, model: str, settin
     log = open(out / "members.jsonl", "a", encoding="utf-8")
 
     def record(rows):
-        for r in rows:
-            done[r["member"]] = r
-            log.write(json.dumps(r) + "\n")
-        log.flush()
-        os.fsync(log.fileno())
+        with named_io(out / "members.jsonl"):
+            for r in rows:
+                done[r["member"]] = r
+                log.write(json.dumps(r) + "\n")
+            log.flush()
+            os.fsync(log.fileno())
         bar.update(len(done))
 
     if model == "filament" and pending and (workers > 1 or scheduler is not None):
@@ -583,10 +585,18 @@ def _run_members(scene: Scene, spec: EnsembleSpec, out: Path, model: str, settin
             for t in tasks:
                 record(run_batch(scene, model, times, t, frames_root))
         else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
-                futs = [pool.submit(run_batch, scene, model, times, t, frames_root) for t in tasks]
-                for f in as_completed(futs):
-                    record(f.result())
+            from .pool import run_in_processes
+
+            run_in_processes(run_batch, [(scene, model, times, t, frames_root) for t in tasks],
+                             workers, lambda i, rows: record(rows), what="batches of members")
+    except StudyInterrupted as exc:
+        exc.message = (f"stopped by {signal.Signals(exc.signum).name}: {len(done)} of "
+                       f"{spec.members} members finished, kept in {str(out / 'members.jsonl')!r}; "
+                       "continue with the same command and --resume")
+        raise
+    except WorkersDied as exc:
+        raise WorkersDied(f"{exc} in {str(out / 'members.jsonl')!r} ({len(done)} of {spec.members} "
+                          "members); continue with the same command and --resume") from None
     finally:
         log.close()
         bar.close()

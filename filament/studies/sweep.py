@@ -28,7 +28,6 @@ import csv
 import itertools
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -227,13 +226,24 @@ def run_sweep(scene: Scene, params: list[tuple[str, list]], out: str | Path, *, 
             done += 1
             bar.update(done)
     else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futs = {pool.submit(run_point, scene, pt, model, d): i
-                    for i, (pt, d) in enumerate(zip(points, dirs))}
-            for f in as_completed(futs):
-                results[futs[f]] = f.result()
-                done += 1
-                bar.update(done)
+        from .pool import StudyInterrupted, run_in_processes
+
+        def record(i, result):
+            nonlocal done
+            results[i] = result
+            done += 1
+            bar.update(done)
+
+        try:
+            run_in_processes(run_point, [(scene, pt, model, d) for pt, d in zip(points, dirs)],
+                             jobs, record, what="sweep points")
+        except StudyInterrupted as exc:
+            import signal
+
+            exc.message = (f"stopped by {signal.Signals(exc.signum).name} after {done} of "
+                           f"{len(points)} sweep points; a sweep does not resume: run it again "
+                           "with --force")
+            raise
     bar.close()
     names = [n for n, _ in params]
     _write_csv(out / "sweep.csv", names, results)

@@ -1,0 +1,184 @@
+"""Studies under faults: a full or read-only disk is one line and exit status 5, as for a
+run; a worker process that dies does not end an ``--jobs`` ensemble or sweep (its tasks
+run again in a new pool); SIGTERM to the driver keeps the finished members, stops the
+workers at once and says how to resume; workers whose driver was killed exit."""
+from __future__ import annotations
+
+import csv
+import errno
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from filament.cli import main
+
+REPO = Path(__file__).resolve().parents[1]
+PINNED = REPO / "scenarios" / "paper" / "pinned_skein.toml"
+ENSEMBLE = REPO / "scenarios" / "ensemble" / "free_skein_force_ratio.toml"
+STUDIES = {
+    "sweep": ["sweep", str(PINNED), "--param", "head.peel.exponent=0.5,1", "--quiet"],
+    "ensemble": ["ensemble", str(ENSEMBLE), "--members", "4", "--quiet"],
+}
+
+
+def run(capsys, argv):
+    code = main([*map(str, argv)])
+    cap = capsys.readouterr()
+    return code, cap.err
+
+
+# ---- full and read-only disks -----------------------------------------------------------
+#: the fsyncs a study makes (its marker, its result table; an ensemble's record of
+#: members): the disk fills before the n-th
+@pytest.mark.parametrize("study, after", [("sweep", 0), ("sweep", 1), ("ensemble", 0),
+                                          ("ensemble", 1), ("ensemble", 2)])
+def test_a_full_disk_is_one_line_and_exit_5(tmp_path, capsys, monkeypatch, study, after):
+    real = os.fsync
+    calls = []
+
+    def fsync(fd):
+        calls.append(fd)
+        if len(calls) > after:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(fd)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    code, err = run(capsys, STUDIES[study] + ["--out", tmp_path / "out"])
+    assert code == 5, err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert "No space left on device" in err and "out/" in err, err   # names the file
+
+
+@pytest.mark.parametrize("study", sorted(STUDIES))
+def test_a_read_only_folder_is_one_line_and_exit_5(tmp_path, capsys, monkeypatch, study):
+    real = Path.mkdir
+
+    def mkdir(self, *a, **kw):
+        if self.name == "out":
+            raise PermissionError(errno.EROFS, "Read-only file system", str(self))
+        return real(self, *a, **kw)
+
+    monkeypatch.setattr(Path, "mkdir", mkdir)
+    code, err = run(capsys, STUDIES[study] + ["--out", tmp_path / "out"])
+    assert code == 5 and err.count("\n") == 1 and "Read-only file system" in err, err
+
+
+# ---- a worker that dies -----------------------------------------------------------------
+_MARK = "FILAMENT_TEST_KILL_ONCE"
+
+
+def _dies_once(*args, **kwargs):
+    """run_batch / run_point, except that the first call anywhere kills its process."""
+    mark = Path(os.environ[_MARK])
+    try:
+        fd = os.open(mark, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        return _real(*args, **kwargs)
+    os.close(fd)
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+_real = None
+
+
+@pytest.mark.parametrize("study", ["ensemble", "sweep"])
+def test_a_killed_worker_is_replaced_and_its_tasks_run_again(tmp_path, capsys, monkeypatch, study):
+    global _real
+    import filament.studies.ensemble as ens
+    import filament.studies.sweep as sw
+
+    module, name = (ens, "run_batch") if study == "ensemble" else (sw, "run_point")
+    ref = tmp_path / "ref"
+    assert run(capsys, STUDIES[study] + ["--out", ref])[0] == 0
+    _real = getattr(module, name)
+    monkeypatch.setattr(module, name, _dies_once)
+    monkeypatch.setenv(_MARK, str(tmp_path / "killed-once"))
+    out = tmp_path / "out"
+    extra = ["--batch", "1"] if study == "ensemble" else []
+    code, err = run(capsys, STUDIES[study] + ["--out", out, "--jobs", "2", *extra])
+    assert (tmp_path / "killed-once").exists()       # a worker did die
+    assert code == 0, err
+    table = "ensemble.csv" if study == "ensemble" else "sweep.csv"
+
+    def rows(d):
+        with open(d / table, newline="") as fh:
+            return [{k: v for k, v in r.items() if k not in ("wall_time_s", "run_dir")}
+                    for r in csv.DictReader(fh)]
+
+    assert rows(out) == rows(ref)
+    if study == "ensemble":
+        members = [json.loads(x)["member"] for x in (out / "members.jsonl").read_text().splitlines()]
+        assert sorted(members) == [0, 1, 2, 3]       # nobody recorded twice
+
+
+# ---- signals to the driver ---------------------------------------------------------------
+def _children(pid: int) -> list[int]:
+    try:
+        return [int(x) for x in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        return []
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")
+
+
+def _start_ensemble(tmp_path: Path, out: Path):
+    cmd = [sys.executable, "-m", "filament.cli", "ensemble", str(ENSEMBLE), "--members", "40",
+           "--seed", "4", "--out", str(out), "--batch", "1", "--model", "filament", "--jobs", "2",
+           "--quiet"]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    log = out / "members.jsonl"
+    deadline = time.monotonic() + 180
+    while time.monotonic() < deadline and proc.poll() is None:
+        if log.is_file() and len(log.read_text().splitlines()) >= 3 and len(_children(proc.pid)) >= 2:
+            return cmd, proc
+        time.sleep(0.05)
+    proc.kill()
+    pytest.skip("the ensemble ended (or never started its workers) before it could be signalled")
+
+
+def _gone_within(pids, seconds: float) -> bool:
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if not any(_alive(p) for p in pids):
+            return True
+        time.sleep(0.1)
+    return False
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs /proc")
+def test_sigterm_to_an_ensemble_driver_keeps_members_and_stops_workers(tmp_path):
+    out = tmp_path / "e"
+    cmd, proc = _start_ensemble(tmp_path, out)
+    workers = _children(proc.pid)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert err.count("\n") == 1 and "--resume" in err and "members.jsonl" in err, err
+    assert _gone_within(workers, 10)
+    before = len((out / "members.jsonl").read_text().splitlines())
+    assert main(cmd[3:] + ["--resume"]) == 0
+    members = [json.loads(x)["member"] for x in (out / "members.jsonl").read_text().splitlines()]
+    assert sorted(members) == list(range(40)) and before >= 3
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs /proc")
+def test_workers_of_a_killed_driver_exit(tmp_path):
+    out = tmp_path / "e"
+    _, proc = _start_ensemble(tmp_path, out)
+    workers = _children(proc.pid)
+    proc.kill()
+    proc.wait()
+    assert _gone_within(workers, 15), [p for p in workers if _alive(p)]
