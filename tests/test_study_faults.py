@@ -4,6 +4,7 @@ run again in a new pool); SIGTERM to the driver keeps the finished members, stop
 workers at once and says how to resume; workers whose driver was killed exit."""
 from __future__ import annotations
 
+import contextlib
 import csv
 import errno
 import json
@@ -158,16 +159,30 @@ def _gone_within(pids, seconds: float) -> bool:
     return False
 
 
+def _clean_up(proc, pids) -> None:
+    """A failed case leaves no process of its own behind."""
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
+    for p in pids:
+        if _alive(p):
+            with contextlib.suppress(OSError):
+                os.kill(p, signal.SIGKILL)
+
+
 @pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs /proc")
 def test_sigterm_to_an_ensemble_driver_keeps_members_and_stops_workers(tmp_path):
     out = tmp_path / "e"
     cmd, proc = _start_ensemble(tmp_path, out)
     workers = _children(proc.pid)
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 143, err
-    assert err.count("\n") == 1 and "--resume" in err and "members.jsonl" in err, err
-    assert _gone_within(workers, 10)
+    try:
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode == 143, err
+        assert err.count("\n") == 1 and "--resume" in err and "members.jsonl" in err, err
+        assert _gone_within(workers, 10)
+    finally:
+        _clean_up(proc, workers)
     before = len((out / "members.jsonl").read_text().splitlines())
     assert main(cmd[3:] + ["--resume"]) == 0
     members = [json.loads(x)["member"] for x in (out / "members.jsonl").read_text().splitlines()]
@@ -179,6 +194,9 @@ def test_workers_of_a_killed_driver_exit(tmp_path):
     out = tmp_path / "e"
     _, proc = _start_ensemble(tmp_path, out)
     workers = _children(proc.pid)
-    proc.kill()
-    proc.wait()
-    assert _gone_within(workers, 15), [p for p in workers if _alive(p)]
+    try:
+        proc.kill()
+        proc.wait()
+        assert _gone_within(workers, 15), [p for p in workers if _alive(p)]
+    finally:
+        _clean_up(proc, workers)
