@@ -95,6 +95,14 @@ def check_scene(scene: Scene) -> None:
     for one in ([scene.thread_scene(i) for i in range(len(scene.threads))] if scene.threads
                 else [scene]):
         _check_resolvable(one)
+    # error-controlled steps write each row at its time: a row interval far below the step
+    # would write rows without end
+    if nm.rtol is not None and scene.output.history_every > 0 and \
+            t_end / scene.output.history_every > MAX_STEPS:
+        raise SceneError("output.history_every", f"must give at most {MAX_STEPS:.0e} rows to "
+                                                 f"run.t_end ({t_end:g} s), got "
+                                                 f"{scene.output.history_every:g} s: "
+                                                 f"{t_end / scene.output.history_every:.3g} rows")
     if scene.threads:
         from .multi import check_scene as check_threads
 

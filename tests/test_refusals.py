@@ -40,6 +40,12 @@ def test_too_many_fixed_steps_are_refused(capsys, tmp_path, sets):
     assert "run.t_end" in err and "1e+09 steps" in err
 
 
+def test_too_many_rows_of_error_controlled_steps_are_refused(capsys, tmp_path):
+    argv = ["run", PINNED, *FULL, "--set", "numerics.rtol=1e-4", "--set",
+            "output.history_every=1e-300", "--set", "run.t_end=0.01"]
+    assert "rows" in refused(capsys, tmp_path, argv, "output.history_every")
+
+
 def test_a_long_run_under_the_step_limit_is_not_refused():
     from filament.scene import load_scene
     from filament.simulation import MAX_STEPS, check_scene
