@@ -1179,7 +1179,8 @@ def _parse_thread(s: _Section, base_dir: Path | None) -> Thread:
             q = [_finite(f"thread.points[{i}][{j}]", c) for j, c in enumerate(p)]
             clean.append(tuple(q + [0.0] * (3 - len(q))))
         arr = np.asarray(clean)
-        seg = np.linalg.norm(np.diff(arr, axis=0), axis=1)
+        with np.errstate(over="ignore", invalid="ignore"):   # an infinite length is refused below
+            seg = np.linalg.norm(np.diff(arr, axis=0), axis=1)
         if np.any(seg == 0.0):
             i = int(np.argmax(seg == 0.0)) + 1
             raise SceneError(f"thread.points[{i}]", f"must differ from thread.points[{i - 1}], got "

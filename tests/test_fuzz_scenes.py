@@ -7,7 +7,8 @@ deep; a table removed, replaced by a number, or given an unknown key.  Each vari
 loaded (``parse_scene``) and checked by its model (``check_scene``): the outcome must be
 a :class:`SceneError` of one line, or acceptance.  A sample of the accepted variants is
 run for a few steps (``run_scene`` on a coarse grid, a short ``run.t_end``): it must end
-with a finite summary or a one-line refusal.  Anything else (another exception, a
+completed with a finite, sane summary (L_final within Lmax, the length constraint kept),
+or with a one-line refusal.  Anything else (another exception, a
 message of several lines, a non-finite result) fails the test, naming the mutation.
 """
 from __future__ import annotations
@@ -122,6 +123,7 @@ def test_the_generator_covers_every_scene_and_is_deterministic():
     assert [label for _, label, _ in variants()] == [label for _, label, _ in VARIANTS]
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")   # a warning would be a second line
 def test_every_variant_is_refused_in_one_line_or_accepted():
     failures = []
     refused = 0
@@ -146,6 +148,7 @@ def _short(scene):
     return with_settings(scene, sets)
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")
 def test_a_sample_of_accepted_variants_runs_to_a_finite_summary(tmp_path):
     from filament.runner import run_scene
 
@@ -167,10 +170,17 @@ def test_a_sample_of_accepted_variants_runs_to_a_finite_summary(tmp_path):
             failures.append(f"{where}: {type(exc).__name__}: {exc}"[:300])
             continue
         ran += 1
-        for k in ("L_final", "Lmax", "wall_time_s"):
-            if not (isinstance(summary.get(k), float) and math.isfinite(summary[k])):
+        for k in ("L_final", "Lmax", "wall_time_s", "max_length_error"):
+            if not (isinstance(summary.get(k), (int, float)) and math.isfinite(summary[k])):
                 failures.append(f"{where}: summary {k} = {summary.get(k)!r}")
-        if summary.get("exit_status", 0) not in (0, 3, 4) or summary.get("status") is None:
-            failures.append(f"{where}: status {summary.get('status')!r}")
+        if summary.get("exit_status") != 0 or summary.get("status") != "completed":
+            failures.append(f"{where}: status {summary.get('status')!r}, "
+                            f"exit {summary.get('exit_status')!r}")
+        # sane: the thread neither shrank below its start nor outgrew its stores, and kept
+        # its length constraint
+        elif not (0.0 < summary["L_final"] <= summary["Lmax"] * (1 + 1e-9)
+                  and summary["max_length_error"] < 1e-3):
+            failures.append(f"{where}: L_final {summary['L_final']!r} of Lmax {summary['Lmax']!r}, "
+                            f"length error {summary['max_length_error']!r}")
     assert failures == []
     assert ran >= RUNS // 2
