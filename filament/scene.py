@@ -1347,6 +1347,9 @@ def check_folder_name(field_name: str, path: str) -> None:
         raise SceneError(field_name, f"must name {hint}, got {path!r}")
     if "\0" in path:
         raise SceneError(field_name, f"must not contain a NUL character, got {_describe(path)}")
+    if field_name == "name" and (path.strip() == "." or ".." in re.split(r"[/\\]", path)):
+        raise SceneError(field_name, f"must name a folder inside out/ (the run folder is "
+                                     f"out/<name>; give output.dir for another), got {_describe(path)}")
     for part in re.split(r"[/\\]", path):
         size = len(os.fsencode(part)) if part else 0
         if size > NAME_MAX:

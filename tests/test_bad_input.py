@@ -93,6 +93,7 @@ SET_CASES = [
     (PINNED_SKEIN, ['output.dir="out/a\\u0000b"'], "output.dir"),
     (PINNED_SKEIN, ['output.dir="out/' + "x" * 300 + '"'], "output.dir"),
     (PINNED_SKEIN, ['name=" "'], "name"),
+    (PINNED_SKEIN, ['name=".."'], "name"),
     (PINNED_SKEIN, ["thread.points=" + "[" * 2000 + "]" * 2000], "thread.points"),
     (PINNED_SKEIN, ["thread.points=" + "[" * 40 + "]" * 40], "thread.points"),
     (PINNED_SKEIN, ["thread.head_at=[1e300, 0, 0]"], "thread.head_at"),
