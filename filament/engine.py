@@ -754,7 +754,7 @@ def _simulate(fil: "Filament", scene: Scene, run_dir, progress) -> dict:
             row()
         if on_frame or stop_now or s >= n_end:
             write_frame()
-        if (ckpt_steps and s % ckpt_steps == 0) or stop_now or s >= n_end or progress.stopping:
+        if progress.stopping or (ckpt_steps and s % ckpt_steps == 0) or stop_now or s >= n_end:
             history.flush(durable=True)
             save_checkpoint(run_dir.checkpoint_dir, fil.state_dict(), checkpoint_meta())
         progress.update(fil.t, f"L={fil.length:.4g} m")
@@ -868,7 +868,7 @@ def _run_adaptive(fil, scene, run_dir, progress, history, frames, write_frame, r
             history.write(real.diagnostics().values())
             if frames is not None:
                 write_frame_view(real)
-        if real.t >= t_ckpt or done or progress.stopping:
+        if progress.stopping or real.t >= t_ckpt or done:
             t_ckpt = next_after(real.t, ckpt_dt)
             history.flush(durable=True)
             save_checkpoint(run_dir.checkpoint_dir, real.state_dict(), checkpoint_meta())

@@ -436,7 +436,7 @@ def _run_fixed(ts, scene, rows, running_rows, write_frame, checkpoint, depletion
             running_rows(ts.threads)
         if frame_steps and s % frame_steps == 0 or last:
             write_frame(ts.threads)
-        if ckpt_steps and s % ckpt_steps == 0 or last or progress.stopping:
+        if progress.stopping or ckpt_steps and s % ckpt_steps == 0 or last:
             checkpoint()
         progress.update(ts.t, f"{int(ts.running.sum())}/{len(ts)} threads running")
     if not ts.running.any():
@@ -480,7 +480,7 @@ def _run_adaptive(ts, scene, views, rows, running_rows, write_frame, checkpoint,
         if done:
             running_rows(ts.threads)
             write_frame(ts.threads)
-        if ts.t >= t_ckpt or done or progress.stopping:
+        if progress.stopping or ts.t >= t_ckpt or done:
             t_ckpt = next_after(ts.t, ckpt_dt)
             checkpoint()
         progress.update(min(ts.t, t_end), f"{int(ts.running.sum())}/{len(ts)} threads running "

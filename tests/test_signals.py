@@ -66,6 +66,30 @@ def test_a_signal_checkpoints_where_the_run_stops_and_resume_finishes_it(
     assert (out / "history.csv").read_bytes() == (ref / "history.csv").read_bytes()
 
 
+COMB = REPO / "scenarios" / "multi" / "skein_comb.toml"
+
+
+@pytest.mark.parametrize("scene, argv", [
+    (COMB, ["--set", "numerics.nodes=16", "--set", "output.every=0.02", "--quiet"]),
+    (PINNED, ["--model", "filament", "--set", "numerics.nodes=16", "--set", "numerics.rtol=1e-4",
+              "--set", "output.every=5e-3", "--set", "numerics.checkpoint_every=0.1", "--quiet"]),
+], ids=["several-threads", "error-controlled"])
+def test_the_other_run_loops_stop_at_a_checkpoint_too(tmp_path, capsys, monkeypatch, scene, argv):
+    ref, out = tmp_path / "ref", tmp_path / "out"
+    assert main(["run", str(scene), *argv, "--out", str(ref)]) == 0
+    capsys.readouterr()
+    with monkeypatch.context() as m:
+        _signal_at_update(m, signal.SIGTERM, 3)
+        code = main(["run", str(scene), *argv, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 143 and err.count("\n") == 1 and "--resume" in err, err
+    assert _checkpoints(out) and _checkpoints(out)[-1] not in _checkpoints(ref)
+    assert main(["run", str(scene), *argv, "--out", str(out), "--resume"]) == 0
+    got, want = (json.loads((d / "summary.json").read_text()) for d in (out, ref))
+    for k in ("t_dep", "t50", "L_final", "steps", "events", "stop_reason"):
+        assert got[k] == want[k], k
+
+
 def test_handlers_are_restored_after_a_run(tmp_path, capsys):
     before = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
     assert main(["run", str(PINNED), *SMALL, "--out", str(tmp_path / "o")]) == 0
