@@ -21,8 +21,9 @@ MAX_STEPS = 1e9
 MIN_STEPS_TO_EVENT = 10
 #: the largest stiffness contrast E dt / (mu h^4) of a step's linear system (bending over
 #: drag, h the grid spacing): beyond it float64 round-off, not bending, moves the thread
-#: (the bundled scenes reach 4e9)
-MAX_STIFFNESS = 1e14
+#: (a straight pinned-skein thread, where bending does nothing: t50 exact to 6 digits at
+#: 9e12, off by 1e-4 at 9e13 and by 3 % at 9e15; the bundled scenes reach 4e9)
+MAX_STIFFNESS = 1e13
 #: the most thread a skein may store, in thread.length: beyond it the peeled length is
 #: lost in the round-off of the stored one
 MAX_STORED = 1e10
