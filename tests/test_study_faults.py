@@ -200,3 +200,31 @@ def test_workers_of_a_killed_driver_exit(tmp_path):
         assert _gone_within(workers, 15), [p for p in workers if _alive(p)]
     finally:
         _clean_up(proc, workers)
+
+
+def test_a_full_disk_under_ensemble_frames_is_not_a_member_result(tmp_path, capsys, monkeypatch):
+    """The disk fills while a member writes its frames: the ensemble stops (exit 5), no
+    member records the disk error as its result, and --resume runs that member again."""
+    import filament.output.records as records
+
+    argv = ["ensemble", str(ENSEMBLE), "--members", "3", "--out", str(tmp_path / "e"), "--frames",
+            "--batch", "1", "--model", "filament", "--quiet"]
+    real = records.write_text_atomic
+    calls = []
+
+    def fills_up(path, text):
+        calls.append(path)
+        if Path(path).name == "summary.json" and len(calls) > 8:
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        return real(path, text)
+
+    monkeypatch.setattr(records, "write_text_atomic", fills_up)
+    code, err = run(capsys, argv)
+    assert code == 5 and err.count("\n") == 1 and "summary.json" in err, err
+    lines = [json.loads(x) for x in (tmp_path / "e" / "members.jsonl").read_text().splitlines()]
+    assert all(not r["status"].startswith("error") for r in lines) and len(lines) < 3
+    monkeypatch.setattr(records, "write_text_atomic", real)
+    code, err = run(capsys, argv + ["--resume"])
+    assert code == 0, err
+    lines = [json.loads(x) for x in (tmp_path / "e" / "members.jsonl").read_text().splitlines()]
+    assert sorted(r["member"] for r in lines) == [0, 1, 2]

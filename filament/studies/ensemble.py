@@ -282,11 +282,14 @@ def draw_members(spec: EnsembleSpec) -> list[dict]:
 
 # --------------------------------------------------------------------------- one member
 def run_member(scene: Scene, times, frames_dir: str | None = None) -> dict:
-    """Run one member scene; never raises (an error becomes its status).
+    """Run one member scene; an error becomes its status, except a failed write (OSError),
+    which stops the ensemble.
 
     Returns ``t50``, ``t_dep``, ``Lmax``, ``L`` (a list at ``times``), ``status``,
     ``max_length_error``, ``wall_time_s``.
     """
+    from ..output.records import RunIOError
+
     start = time.perf_counter()
     times = np.asarray(times, float)
     try:
@@ -296,6 +299,13 @@ def run_member(scene: Scene, times, frames_dir: str | None = None) -> dict:
             out = _reduced_member(scene, times)
         else:
             out = _filament_member(scene, times)
+    except RunIOError as exc:
+        # a full disk is not the member's result: the ensemble stops (exit 5) and --resume
+        # runs the member again (a plain OSError crosses to the driver's process intact)
+        err = exc.error
+        raise OSError(err.errno, err.strerror or str(err), err.filename) from None
+    except OSError:
+        raise
     except Exception as exc:  # noqa: BLE001 - one failing member must not end the ensemble
         out = dict(t50=None, t_dep=None, Lmax=scene.max_length, L=[None] * len(times),
                    status=f"error: {type(exc).__name__}: {exc}".replace("\n", " "),
