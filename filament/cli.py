@@ -88,9 +88,12 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         # a study's result file (a run reports its own, with the simulated time): one line
         # naming the file, exit 5 as for a run
-        where = exc.filename if exc.filename is not None else "an output file"
-        print(f"error: could not write {where} ({exc.strerror or type(exc).__name__}); free "
-              "space or choose a writable --out", file=sys.stderr)
+        import errno
+
+        where = exc.filename if exc.filename is not None else "a file"
+        advice = "; free space or choose a writable --out" if exc.errno in (
+            errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM) else ""
+        print(f"error: {where}: {exc.strerror or type(exc).__name__}{advice}", file=sys.stderr)
         return EXIT_IO_ERROR
     except MemoryError as exc:
         # numpy says how much it asked for ("Unable to allocate 7.28 TiB for an array ...")
