@@ -3,7 +3,8 @@
 Every bundled scene (``scenarios/**/*.toml``) is mutated, by a fixed seed, into
 :data:`PER_SCENE` variants: one value made huge, tiny, negative, zero, NaN, infinite or
 of the wrong type; a string emptied, lengthened or given a NUL; a list emptied or nested
-deep; a table removed, replaced by a number, or given an unknown key.  Each variant is
+deep; a table removed, replaced by a number, or given an unknown key; a setting the
+scene lacks added with an odd value (error-controlled steps, a tiny output interval).  Each variant is
 loaded (``parse_scene``) and checked by its model (``check_scene``): the outcome must be
 a :class:`SceneError` of one line, or acceptance.  A sample of the accepted variants is
 run for a few steps (``run_scene`` on a coarse grid, a short ``run.t_end``): it must end
@@ -27,6 +28,8 @@ REPO = Path(__file__).resolve().parents[1]
 SCENES = sorted((REPO / "scenarios").rglob("*.toml"))
 #: variants per bundled scene, and variants actually run (a few steps each)
 PER_SCENE = 14
+#: of which settings added to the scene (:data:`ADDED`)
+PER_SCENE_ADDED = 2
 RUNS = 30
 SEED = 20261224
 
@@ -61,6 +64,14 @@ def _replacements(value) -> list:
     return []
 
 
+#: settings a scene may lack, added with odd values: error-controlled steps, their limits,
+#: and output intervals far below the step
+ADDED = [(("numerics", "rtol"), v) for v in (1e-4, 1e-12, 0.5)] + [
+    (("numerics", "dt_min"), 1e-300), (("numerics", "dt_max"), 1e-300),
+    (("output", "history_every"), 1e-300), (("run", "stop"), "t_end"),
+    (("numerics", "checkpoint_every"), 1e-300)]
+
+
 def _mutate(data: dict, path: tuple, new):
     """``data`` with the value at ``path`` replaced (None: removed)."""
     out = copy.deepcopy(data)
@@ -68,7 +79,7 @@ def _mutate(data: dict, path: tuple, new):
         return out
     node = out
     for p in path[:-1]:
-        node = node[p]
+        node = node.setdefault(p, {}) if isinstance(node, dict) else node[p]
     if new is None:
         del node[path[-1]]
     else:
@@ -88,7 +99,8 @@ def variants():
     for path in SCENES:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
         options = [(p, new) for p, v in _leaves(data) if p for new in _replacements(v)]
-        for p, new in rng.sample(options, min(PER_SCENE, len(options))):
+        added = rng.sample(ADDED, PER_SCENE_ADDED)
+        for p, new in rng.sample(options, PER_SCENE - PER_SCENE_ADDED) + added:
             out.append((path, _label(p, new), _mutate(data, p, new)))
     return out
 
