@@ -11,6 +11,8 @@ run for a few steps (``run_scene`` on a coarse grid, a short ``run.t_end``): it 
 completed with a finite, sane summary (L_final within Lmax, the length constraint kept),
 or with a one-line refusal.  Anything else (another exception, a
 message of several lines, a non-finite result) fails the test, naming the mutation.
+A sample of the refused variants is also written as TOML and given to ``filament run``:
+exit status 2, one line, no output folder.
 """
 from __future__ import annotations
 
@@ -196,3 +198,51 @@ def test_a_sample_of_accepted_variants_runs_to_a_finite_summary(tmp_path):
                             f"length error {summary['max_length_error']!r}")
     assert failures == []
     assert ran >= RUNS // 2
+
+
+def _toml(value) -> str:
+    """``value`` as TOML (tables inline, every key quoted): enough for the variants."""
+    import json
+
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf") \
+            if math.isinf(value) else repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    return "{" + ", ".join(f"{json.dumps(str(k))} = {_toml(v)}" for k, v in value.items()) + "}"
+
+
+#: refused variants also put through the command line, as TOML files
+CLI_CASES = 60
+
+
+def test_refused_variants_are_one_line_and_exit_2_on_the_command_line(tmp_path, capsys):
+    from filament.cli import main
+
+    rng = random.Random(SEED + 2)
+    refused = [(p, label, d) for p, label, d in VARIANTS if _outcome(p, d) is None]
+
+    def refusal(path, data) -> str:
+        try:
+            _check(parse_scene(data, source=str(path), base_dir=path.parent))
+        except SceneError as exc:
+            return f"error: {exc}\n"
+        return "(accepted)"
+
+    failures = []
+    for i, (path, label, data) in enumerate(rng.sample(refused, min(CLI_CASES, len(refused)))):
+        scene = tmp_path / f"{path.stem}-{i}.toml"   # (no bundled scene reads another file)
+        scene.write_text("".join(f"{_toml(str(k))} = {_toml(v)}\n" for k, v in data.items()))
+        out = tmp_path / f"out{i}"
+        code = main(["run", str(scene), "--out", str(out), "--quiet"])
+        cap = capsys.readouterr()
+        # the same refusal as through the API: the TOML text says what the data said
+        if code != 2 or cap.err != refusal(path, data) or out.exists():
+            failures.append(f"{path.relative_to(REPO)}: {label}: exit {code}, {cap.err[:200]!r}")
+    assert failures == []
