@@ -118,6 +118,22 @@ def test_a_killed_worker_is_replaced_and_its_tasks_run_again(tmp_path, capsys, m
         assert sorted(members) == [0, 1, 2, 3]       # nobody recorded twice
 
 
+def _always_dies(*args, **kwargs):
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def test_workers_that_keep_dying_stop_the_ensemble_in_one_line(tmp_path, capsys, monkeypatch):
+    import filament.studies.ensemble as ens
+    from filament.studies.pool import POOL_RESTARTS
+
+    monkeypatch.setattr(ens, "run_batch", _always_dies)
+    out = tmp_path / "out"
+    code, err = run(capsys, STUDIES["ensemble"] + ["--out", out, "--jobs", "2", "--batch", "1"])
+    assert code == 1 and err.count("\n") == 1 and "Traceback" not in err, err
+    assert f"died {POOL_RESTARTS + 1} times" in err and "--resume" in err, err
+    assert not (out / "ensemble.csv").exists()
+
+
 # ---- signals to the driver ---------------------------------------------------------------
 def _children(pid: int) -> list[int]:
     try:
