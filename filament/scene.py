@@ -650,7 +650,7 @@ class _Section:
         if not isinstance(v, str):
             raise SceneError(name, f"must be a string, got {_describe(v)}")
         if choices is not None and v not in choices:
-            raise SceneError(name, f"must be one of {', '.join(choices)}, got {_describe(v)[7:]}")
+            raise SceneError(name, f"must be one of {', '.join(choices)}, got {_quoted(v)}")
         return v
 
     def vector(self, key: str, default=_MISSING, *, size=3, unit=False) -> tuple:
@@ -733,11 +733,16 @@ def _fmt_list(v) -> str:
     return "[" + ", ".join(f"{c:g}" for c in v) + "]"
 
 
+def _quoted(v: str) -> str:
+    """``v`` quoted, its first 57 characters when longer than 60."""
+    return f"{v!r}" if len(v) <= 60 else f"{v[:57]!r}..."
+
+
 def _describe(v) -> str:
     if isinstance(v, bool):
         return f"boolean {str(v).lower()}"
     if isinstance(v, str):
-        return f"string {v!r}" if len(v) <= 60 else f"string {v[:57]!r}..."
+        return f"string {_quoted(v)}"
     if isinstance(v, dict):
         return "a table"
     if isinstance(v, (list, tuple)):
