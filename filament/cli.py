@@ -5,10 +5,12 @@ Each subcommand lives in its own module with ``add_arguments(parser)`` and
 small scene starts quickly.
 
 Exit status: 0 done, 1 a run stopped early for a reason it reports, 2 bad input
-(including a refused output folder or resume), 3 numerical blow-up (non-finite value;
+(including a refused output folder or resume, and a scene too large for the memory), 3 numerical blow-up (non-finite value;
 last good state kept), 4 an ill-posed scene detected while running (compression
 without bending), 5 an output file could not be written (disk full, permissions; the
-message names the file, the simulated time and the last checkpoint).
+message names the file, the simulated time and the last checkpoint), 130 or 143 a run
+stopped by SIGINT (Ctrl-C) or SIGTERM (128 + the signal's number; a full-model run first
+writes a checkpoint where it stopped, and the message gives the ``--resume`` command).
 """
 from __future__ import annotations
 
@@ -65,7 +67,9 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_OK if exc.code == 0 else EXIT_BAD_INPUT
     args.command_line = ["filament", *argv]
     from .output.records import RunIOError
+    from .progress import RunInterrupted
     from .scene import SceneError
+    from .studies.pool import WorkersDied
 
     try:
         return int(module.main(args) or 0)
@@ -75,6 +79,28 @@ def main(argv: list[str] | None = None) -> int:
     except RunIOError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_IO_ERROR
+    except WorkersDied as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_STOPPED
+    except RunInterrupted as exc:
+        print(exc, file=sys.stderr)
+        return 128 + exc.signum
+    except OSError as exc:
+        # a study's result file (a run reports its own, with the simulated time): one line
+        # naming the file, exit 5 as for a run
+        import errno
+
+        where = exc.filename if exc.filename is not None else "a file"
+        advice = "; free space or choose a writable --out" if exc.errno in (
+            errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM) else ""
+        print(f"error: {where}: {exc.strerror or type(exc).__name__}{advice}", file=sys.stderr)
+        return EXIT_IO_ERROR
+    except MemoryError as exc:
+        # numpy says how much it asked for ("Unable to allocate 7.28 TiB for an array ...")
+        asked = str(exc) or "an allocation failed"
+        print(f"error: out of memory: {asked}; make the scene smaller (numerics.nodes, the "
+              f"threads, the output) or run it on a machine with more memory", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

@@ -59,6 +59,7 @@ import functools
 import hashlib
 import json
 import math
+import os
 import re
 import tomllib
 import warnings
@@ -644,6 +645,10 @@ class _Section:
                 v = int(v)
             else:
                 raise SceneError(name, f"must be an integer, got {_describe(v)}")
+        if abs(v) > 2 ** 62:
+            limit = _range_text(lo, hi, False, False) if lo is not None or hi is not None \
+                else "must be an integer of at most 18 digits"
+            raise SceneError(name, f"{limit}, got an integer of {len(str(abs(v)))} digits")
         _check_range(name, v, lo, hi, False, False)
         return int(v)
 
@@ -659,7 +664,7 @@ class _Section:
         if not isinstance(v, str):
             raise SceneError(name, f"must be a string, got {_describe(v)}")
         if choices is not None and v not in choices:
-            raise SceneError(name, f"must be one of {', '.join(choices)}, got {v!r}")
+            raise SceneError(name, f"must be one of {', '.join(choices)}, got {_quoted(v)}")
         return v
 
     def vector(self, key: str, default=_MISSING, *, size=3, unit=False) -> tuple:
@@ -742,11 +747,16 @@ def _fmt_list(v) -> str:
     return "[" + ", ".join(f"{c:g}" for c in v) + "]"
 
 
+def _quoted(v: str) -> str:
+    """``v`` quoted, its first 57 characters when longer than 60."""
+    return f"{v!r}" if len(v) <= 60 else f"{v[:57]!r}..."
+
+
 def _describe(v) -> str:
     if isinstance(v, bool):
         return f"boolean {str(v).lower()}"
     if isinstance(v, str):
-        return f"string {v!r}" if len(v) <= 60 else f"string {v[:57]!r}..."
+        return f"string {_quoted(v)}"
     if isinstance(v, dict):
         return "a table"
     if isinstance(v, (list, tuple)):
@@ -781,20 +791,51 @@ def load_scene(path: str | Path, overrides: list[str] | None = None) -> Scene:
     except UnicodeDecodeError as exc:
         raise SceneError("scene", f"file must be UTF-8 text (TOML), got byte 0x{raw[exc.start]:02x} "
                                   f"at offset {exc.start} of {str(path)!r}") from None
+    # a byte-order mark (some Windows editors write one) is not TOML, but harmless
+    text = text.removeprefix("\ufeff")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError("scene", f"file is not valid TOML ({exc}), got {str(path)!r}") from None
+    except RecursionError:
+        raise SceneError("scene", f"file nests arrays or tables too deeply (at most {MAX_NESTING} "
+                                  f"levels), got {str(path)!r}") from None
+    _check_nesting(data, "")
     if overrides:
         data = apply_overrides(data, overrides)
     return parse_scene(data, source=str(path), base_dir=path.parent)
 
 
-def _parse_value(text: str):
+def _parse_value(text: str, key: str = "--set"):
     try:
-        return tomllib.loads(f"v = {text}")["v"]
+        value = tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text  # a bare word such as extension or t_end
+    except RecursionError:
+        raise SceneError(key, f"nests arrays or tables too deeply (at most {MAX_NESTING} levels), "
+                              f"got a value of {len(text)} characters") from None
+    _check_nesting(value, key)
+    return value
+
+
+#: the deepest nesting of arrays and tables a scene may have (a scene's own values nest a
+#: handful of levels: the points of a thread in a [[threads]] entry)
+MAX_NESTING = 32
+
+
+def _check_nesting(value, path: str) -> None:
+    """Refuse values nested deeper than :data:`MAX_NESTING` (walked without recursion, so
+    a deep value cannot exhaust the stack here or in the checks after)."""
+    stack = [(value, path, 0)]
+    while stack:
+        v, where, depth = stack.pop()
+        if depth > MAX_NESTING:
+            raise SceneError(where or "scene", f"nests arrays or tables too deeply (at most "
+                                               f"{MAX_NESTING} levels), got more")
+        if isinstance(v, dict):
+            stack.extend((x, f"{where}.{k}" if where else str(k), depth + 1) for k, x in v.items())
+        elif isinstance(v, (list, tuple)):
+            stack.extend((x, where, depth + 1) for x in v)
 
 
 def _set_path(data: dict, key: str, value, item: str) -> None:
@@ -821,7 +862,7 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
         if "=" not in item:
             raise SceneError("--set", f"expects section.key=value, got {item!r}")
         key, value = item.split("=", 1)
-        _set_path(data, key, _parse_value(value.strip()), item)
+        _set_path(data, key, _parse_value(value.strip(), key.strip() or "--set"), item)
     return data
 
 
@@ -945,6 +986,8 @@ def parse_scene(data: dict, source: str = "", base_dir: Path | None = None, *,
 
     ``_thread_entry``: one ``[[threads]]`` entry's scene, whose checks that concern every
     thread together are made once for the scene (:func:`_parse_threads`)."""
+    if not _thread_entry:
+        _check_nesting(data, "")
     if isinstance(data, dict) and "threads" in data:
         return _parse_threads(data, source, base_dir)
     top = _Section(data, "")
@@ -959,7 +1002,10 @@ def parse_scene(data: dict, source: str = "", base_dir: Path | None = None, *,
         parser = _TABLE_PARSERS.get(f.name)
         parts[f.name] = parser(s, parts, base_dir) if parser else _read_table(s, globals()[f.type])
     if not parts["output"].dir and "dir" not in (data.get("output") or {}):
+        check_folder_name("name", parts["name"])
         parts["output"] = replace(parts["output"], dir=f"out/{parts['name']}")
+    else:
+        check_folder_name("output.dir", parts["output"].dir)
     top.used.update(OTHER_COMMAND_TABLES)
     top.finish()
     parts["numerics"] = _resolve_steps(parts["numerics"], parts["run"])
@@ -1152,7 +1198,8 @@ def _parse_thread(s: _Section, base_dir: Path | None) -> Thread:
             q = [_finite(f"thread.points[{i}][{j}]", c) for j, c in enumerate(p)]
             clean.append(tuple(q + [0.0] * (3 - len(q))))
         arr = np.asarray(clean)
-        seg = np.linalg.norm(np.diff(arr, axis=0), axis=1)
+        with np.errstate(over="ignore", invalid="ignore"):   # an infinite length is refused below
+            seg = np.linalg.norm(np.diff(arr, axis=0), axis=1)
         if np.any(seg == 0.0):
             i = int(np.argmax(seg == 0.0)) + 1
             raise SceneError(f"thread.points[{i}]", f"must differ from thread.points[{i - 1}], got "
@@ -1268,6 +1315,11 @@ def _parse_peel(s: _Section, path: str, fluid: Fluid, thread: Thread, R0: float)
     # SPEC section 2: P is the ratio of the chosen drag scale to the peel force
     scale = sphere_drag_np(mu, R0) if drag == "skein" else thread_drag_scale_np(mu, thread.length)
     alpha = peel_coefficient_np(P, m, scale, vs)
+    if not (math.isfinite(scale) and scale > 0.0) or (
+            not math.isfinite(alpha) and math.isfinite(peel_coefficient_np(P, m, scale / mu, vs))):
+        # the drag scale mu x size overflows (or underflows): the viscosity is to blame
+        raise SceneError("fluid.viscosity", f"must give a finite drag scale for {path} "
+                                            f"(drag = {drag!r}: {scale:g}), got {mu:g}")
     if not (math.isfinite(alpha) and alpha > 0.0):
         raise SceneError(f"{path}.force_ratio", f"must give a positive finite peel coefficient, "
                                                 f"got alpha = {alpha:g} from {P:g}")
@@ -1298,7 +1350,60 @@ def _end_positions(th: Thread) -> tuple[np.ndarray, np.ndarray]:
     return head - chord * t, head
 
 
+#: the longest name of one folder or file in a path, in bytes (NAME_MAX of Linux, macOS
+#: and Windows file systems)
+NAME_MAX = 255
+
+
+def check_folder_name(field_name: str, path: str) -> None:
+    """Refuse a folder path no file system accepts: empty, with a NUL character, or with
+    a component longer than :data:`NAME_MAX` bytes (``name`` makes the folder out/<name>)."""
+    if not isinstance(path, str):
+        raise SceneError(field_name, f"must be a string, got {_describe(path)}")
+    if not path.strip():
+        hint = {"name": "a name for the run folder out/<name>",
+                "output.dir": "a folder (leave output.dir out for out/<name>)"}.get(field_name, "a folder")
+        raise SceneError(field_name, f"must name {hint}, got {path!r}")
+    if "\0" in path:
+        raise SceneError(field_name, f"must not contain a NUL character, got {_describe(path)}")
+    if field_name == "name" and (path.strip() == "." or ".." in re.split(r"[/\\]", path)):
+        raise SceneError(field_name, f"must name a folder inside out/ (the run folder is "
+                                     f"out/<name>; give output.dir for another), got {_describe(path)}")
+    for part in re.split(r"[/\\]", path):
+        size = len(os.fsencode(part)) if part else 0
+        if size > NAME_MAX:
+            raise SceneError(field_name, f"has a folder name of {size} bytes; a file system takes "
+                                         f"at most {NAME_MAX}, got {_describe(path)}")
+
+
+#: the longest interval between outputs (frames, rows, checkpoints), in run.t_end: a longer
+#: one writes what run.t_end would (the first and the last), and its count of steps must
+#: stay an integer
+MAX_INTERVAL = 1e6
+
+
+#: how far from the origin, in thread.length, a thread or a flow's centre may be: float64
+#: resolves a position there to 2e-8 thread lengths
+MAX_DISTANCE = 1e8
+
+
+def _check_distances(scene: Scene) -> None:
+    th = scene.thread
+    far = MAX_DISTANCE * th.length
+    places = [("thread.head_at", th.head_at)]
+    if th.shape == "points":
+        places += [(f"thread.points[{i}]", p) for i, p in enumerate(th.points)]
+    places += [("flow.origin", scene.flow.origin), ("flow.mouth", scene.flow.mouth)]
+    for name, x in places:
+        d = max(abs(float(c)) for c in x)
+        if d > far:
+            raise SceneError(name, f"must lie within {MAX_DISTANCE:g} x thread.length ({far:g} m) of "
+                                   f"the origin (float64 resolves the thread there to 2e-8 of its "
+                                   f"length), got a coordinate of {d:g} m")
+
+
 def _check_consistency(scene: Scene, thread_entry: bool = False) -> None:
+    _check_distances(scene)
     th = scene.thread
     tail, head = scene.tail, scene.head
     hd = scene.hydrodynamics
@@ -1348,6 +1453,13 @@ def _check_consistency(scene: Scene, thread_entry: bool = False) -> None:
     if scene.numerics.dt > scene.run.t_end:
         raise SceneError("numerics.dt", f"must not exceed run.t_end ({scene.run.t_end:g} s), "
                                         f"got {scene.numerics.dt:g}")
+    for name, v in (("output.every", scene.output.every),
+                    ("output.history_every", scene.output.history_every),
+                    ("numerics.checkpoint_every", scene.numerics.checkpoint_every)):
+        if v > MAX_INTERVAL * scene.run.t_end:
+            raise SceneError(name, f"must be at most {MAX_INTERVAL:g} x run.t_end "
+                                   f"({MAX_INTERVAL * scene.run.t_end:g} s; any interval beyond "
+                                   f"run.t_end writes only the first and the last), got {v:g}")
     if scene.output.every > 0 and scene.output.every < scene.numerics.dt * (1 - 1e-12):
         raise SceneError("output.every", f"must be 0 or at least numerics.dt ({scene.numerics.dt:g} s), "
                                          f"got {scene.output.every:g}")

@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import datetime
+import errno
 import io
 import json
 import math
@@ -224,6 +225,34 @@ def _remove_run_output(path: Path) -> None:
     _remove_if(path / "checkpoints", _CHECKPOINT_FILE.match)
 
 
+def check_folder_path(path: Path, field: str = "--out") -> None:
+    """Refuse (SceneError on ``field``) an output path that names a file, or lies under one."""
+    for p in (path, *path.parents):
+        if p.exists() or p.is_symlink():
+            if not p.is_dir():
+                if p == path:
+                    raise SceneError(field, f"must be a folder, got the file {str(p)!r}")
+                raise SceneError(field, f"must be a folder, got {str(path)!r} under the file {str(p)!r}")
+            return
+
+
+#: errors of making a folder that say the path is wrong, not the disk
+_BAD_PATH_ERRNOS = (errno.ENOENT, errno.ENOTDIR, errno.ENAMETOOLONG, errno.EINVAL, errno.ELOOP,
+                    errno.EEXIST)
+
+
+def make_folder(path: Path, field: str = "--out") -> None:
+    """``mkdir -p path``; a path that cannot be a folder is SceneError on ``field`` (exit 2),
+    a disk or permission failure stays an OSError naming the folder (exit 5)."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        if exc.errno in _BAD_PATH_ERRNOS:
+            raise SceneError(field, f"must be a folder that can be made, got {str(path)!r} "
+                                    f"({exc.strerror})") from None
+        raise
+
+
 class RunDirectory:
     """The output folder of one run.
 
@@ -235,24 +264,42 @@ class RunDirectory:
     end (it releases the lock).
     """
 
-    def __init__(self, path: str | Path, *, resume: bool = False, force: bool = False):
+    def __init__(self, path: str | Path, *, resume: bool = False, force: bool = False,
+                 field: str = "--out"):
+        from ..scene import check_folder_name
+
+        check_folder_name(field, str(path))
         self.path = Path(path)
+        self.field = field
         self.resume = resume
         self.force = force
-        if self.path.exists() and not self.path.is_dir():
-            raise SceneError("--out", f"must be a folder, got the file {str(self.path)!r}")
+        check_folder_path(self.path, field)
         self.lock = RunLock(self.path)
         if self.path.is_dir():
             self.lock.acquire()  # a live run in this folder is named before anything else
         try:
             self._existing = [n for n in _RUN_FILES if (self.path / n).exists()]
+            checkpoints = self.path / "checkpoints"
+            has_checkpoint = checkpoints.is_dir() and any(
+                _CHECKPOINT_FILE.match(p.name) for p in checkpoints.iterdir())
             if resume:
-                if not (self.path / "checkpoints").is_dir():
-                    raise SceneError("--resume", f"found no checkpoint in {str(self.path)!r} to resume from")
+                if not checkpoints.is_dir():
+                    again = " (it stopped before its first checkpoint); start it again with --force" \
+                        if self._existing and is_run_folder(self.path) else ""
+                    raise SceneError("--resume", f"found no checkpoint in {str(self.path)!r} to "
+                                                 f"resume from{again}")
             elif self._existing and not is_run_folder(self.path):
                 raise SceneError("--out", f"{str(self.path)!r} holds {self._existing[0]} but is not a "
                                           f"filament run folder (no {RUN_MARKER}); --force replaces "
                                           "only a run filament wrote, so choose another folder")
+            elif self._existing and not force and not has_checkpoint:
+                if (self.path / "summary.json").is_file():
+                    raise SceneError("--out", f"{str(self.path)!r} already holds a run that finished "
+                                              "(summary.json) and has no checkpoint to resume; use "
+                                              "--force to replace it")
+                raise SceneError("--out", f"{str(self.path)!r} holds a run that stopped before its "
+                                          f"first checkpoint ({self._existing[0]}), so it cannot be "
+                                          "resumed; use --force to start it again")
             elif self._existing and not force:
                 raise SceneError("--out", f"{str(self.path)!r} already holds a run ({self._existing[0]}); "
                                  "use --resume to continue it or --force to replace it")
@@ -263,7 +310,7 @@ class RunDirectory:
     def create(self) -> "RunDirectory":
         """Make the folder, take its lock, with ``force`` delete the old run's files, and
         mark the folder as a run folder (:data:`RUN_MARKER`)."""
-        self.path.mkdir(parents=True, exist_ok=True)
+        make_folder(self.path, self.field)
         self.lock.acquire()
         if self.force and not self.resume:
             _remove_run_output(self.path)
@@ -324,23 +371,13 @@ class HistoryWriter:
         self.path = Path(path)
         self.columns = list(columns)
         if resume_at is not None and self.path.exists():
-            kept = []
-            with open(self.path, newline="") as fh:
-                reader = csv.reader(fh)
-                header = next(reader, None)
-                if header != self.columns:
-                    raise SceneError("--resume", "history.csv columns differ from this scene's")
-                t_col = self.columns.index("t") if "t" in self.columns else 0
-                for row in reader:
-                    # a row cut short by the kill is dropped, whatever its time
-                    if len(row) != len(self.columns):
-                        continue
-                    try:
-                        t = float(row[t_col])
-                    except ValueError:
-                        continue
-                    if t <= resume_at:
-                        kept.append(row)
+            try:
+                kept = self._rows_until(resume_at)
+            except (UnicodeDecodeError, csv.Error) as exc:
+                why = "not text" if isinstance(exc, UnicodeDecodeError) else f"not CSV: {exc}"
+                raise SceneError("--resume", f"cannot read {str(self.path)!r} ({why}); its rows up "
+                                             "to the checkpoint are lost, so start the run again "
+                                             "with --force") from None
             buf = io.StringIO()
             w = csv.writer(buf, lineterminator="\n")
             w.writerow(self.columns)
@@ -352,6 +389,27 @@ class HistoryWriter:
                 self._fh = open(self.path, "w", newline="")
                 self._fh.write(",".join(self.columns) + "\n")
         self._writer = csv.writer(self._fh, lineterminator="\n")
+
+    def _rows_until(self, resume_at: float) -> list[list[str]]:
+        """The rows of the file with ``t <= resume_at`` (a row cut short is dropped)."""
+        kept = []
+        with open(self.path, newline="", encoding="utf-8") as fh:
+            reader = csv.reader(fh)
+            header = next(reader, None)
+            if header != self.columns:
+                raise SceneError("--resume", "history.csv columns differ from this scene's")
+            t_col = self.columns.index("t") if "t" in self.columns else 0
+            for row in reader:
+                # a row cut short by the kill is dropped, whatever its time
+                if len(row) != len(self.columns):
+                    continue
+                try:
+                    t = float(row[t_col])
+                except ValueError:
+                    continue
+                if t <= resume_at:
+                    kept.append(row)
+        return kept
 
     def write(self, row: Iterable[float]) -> None:
         with named_io(self.path):
@@ -395,9 +453,11 @@ def prepare_result_folder(path: str | Path, *, force: bool, command: str,
     unrelated folder, nor deletes files a user added to a result folder.  The lock file
     of the study that holds the folder (:class:`RunLock`) does not count as a result.
     """
+    from ..scene import check_folder_name
+
+    check_folder_name("--out", str(path))
     path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise SceneError("--out", f"must be a folder, got the file {str(path)!r}")
+    check_folder_path(path)
     # hidden names (the markers) last: a message names a file the user can see
     entries = sorted((p.name for p in path.iterdir() if p.name != RunLock.NAME),
                      key=lambda n: (n.startswith("."), n)) if path.is_dir() else []
@@ -420,7 +480,7 @@ def prepare_result_folder(path: str | Path, *, force: bool, command: str,
                 shutil.rmtree(p)
             else:
                 p.unlink()
-    path.mkdir(parents=True, exist_ok=True)
+    make_folder(path)
     stamp = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     write_text_atomic(path / MARKER, f"{command}\n{stamp}\n")
     return path

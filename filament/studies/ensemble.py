@@ -58,8 +58,8 @@ import json
 import math
 import os
 import platform
+import signal
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -282,11 +282,14 @@ def draw_members(spec: EnsembleSpec) -> list[dict]:
 
 # --------------------------------------------------------------------------- one member
 def run_member(scene: Scene, times, frames_dir: str | None = None) -> dict:
-    """Run one member scene; never raises (an error becomes its status).
+    """Run one member scene; an error becomes its status, except a failed write (OSError),
+    which stops the ensemble.
 
     Returns ``t50``, ``t_dep``, ``Lmax``, ``L`` (a list at ``times``), ``status``,
     ``max_length_error``, ``wall_time_s``.
     """
+    from ..output.records import RunIOError
+
     start = time.perf_counter()
     times = np.asarray(times, float)
     try:
@@ -296,6 +299,13 @@ def run_member(scene: Scene, times, frames_dir: str | None = None) -> dict:
             out = _reduced_member(scene, times)
         else:
             out = _filament_member(scene, times)
+    except RunIOError as exc:
+        # a full disk is not the member's result: the ensemble stops (exit 5) and --resume
+        # runs the member again (a plain OSError crosses to the driver's process intact)
+        err = exc.error
+        raise OSError(err.errno, err.strerror or str(err), err.filename) from None
+    except OSError:
+        raise
     except Exception as exc:  # noqa: BLE001 - one failing member must not end the ensemble
         out = dict(t50=None, t_dep=None, Lmax=scene.max_length, L=[None] * len(times),
                    status=f"error: {type(exc).__name__}: {exc}".replace("\n", " "),
@@ -539,16 +549,17 @@ def _run_members(scene: Scene, spec: EnsembleSpec, out: Path, model: str, settin
                  identity: dict, *, jobs: int, scheduler: str | None, resume: bool, frames: bool,
                  batch: int | None, quiet: bool) -> list[dict]:
     """The members not yet done, then the CSV, JSON and figures; ``out`` is held."""
-    from ..output.records import write_json_atomic
+    from ..output.records import named_io, write_json_atomic
     from ..progress import Progress
+    from .pool import StudyInterrupted, WorkersDied
 
     done: dict[int, dict] = {}
     if resume:
-        old = json.loads((out / "ensemble_spec.json").read_text())
+        old = _read_spec(out / "ensemble_spec.json")
         if old != identity:
-            diff = sorted(k for k in identity if old.get(k) != identity[k])
             raise SceneError("--resume", f"the ensemble in {str(out)!r} differs from this one "
-                                         f"({', '.join(diff)}); use --force to start again")
+                                         f"({_spec_difference(old, identity)}); resume with the same "
+                                         "scene and ensemble, or use --force to start again")
         done = _read_done(out / "members.jsonl")
     else:
         write_json_atomic(out / "ensemble_spec.json", identity)
@@ -562,11 +573,12 @@ def _run_members(scene: Scene, spec: EnsembleSpec, out: Path, model: str, settin
     log = open(out / "members.jsonl", "a", encoding="utf-8")
 
     def record(rows):
-        for r in rows:
-            done[r["member"]] = r
-            log.write(json.dumps(r) + "\n")
-        log.flush()
-        os.fsync(log.fileno())
+        with named_io(out / "members.jsonl"):
+            for r in rows:
+                done[r["member"]] = r
+                log.write(json.dumps(r) + "\n")
+            log.flush()
+            os.fsync(log.fileno())
         bar.update(len(done))
 
     if model == "filament" and pending and (workers > 1 or scheduler is not None):
@@ -593,10 +605,18 @@ def _run_members(scene: Scene, spec: EnsembleSpec, out: Path, model: str, settin
             for t in tasks:
                 record(run_batch(scene, model, times, t, frames_root))
         else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
-                futs = [pool.submit(run_batch, scene, model, times, t, frames_root) for t in tasks]
-                for f in as_completed(futs):
-                    record(f.result())
+            from .pool import run_in_processes
+
+            run_in_processes(run_batch, [(scene, model, times, t, frames_root) for t in tasks],
+                             workers, lambda i, rows: record(rows), what="batches of members")
+    except StudyInterrupted as exc:
+        exc.message = (f"stopped by {signal.Signals(exc.signum).name}: {len(done)} of "
+                       f"{spec.members} members finished, kept in {str(out / 'members.jsonl')!r}; "
+                       "continue with the same command and --resume")
+        raise
+    except WorkersDied as exc:
+        raise WorkersDied(f"{exc} in {str(out / 'members.jsonl')!r} ({len(done)} of {spec.members} "
+                          "members); continue with the same command and --resume") from None
     finally:
         log.close()
         bar.close()
@@ -613,8 +633,44 @@ def _run_members(scene: Scene, spec: EnsembleSpec, out: Path, model: str, settin
     return rows
 
 
+def _read_spec(path: Path) -> dict:
+    """The ``ensemble_spec.json`` of the ensemble to resume; SceneError if it is damaged."""
+    try:
+        spec = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) else f"not JSON: {type(exc).__name__}"
+        raise SceneError("--resume", f"cannot read {str(path)!r} ({reason}); start the ensemble "
+                                     "again with --force") from None
+    if not isinstance(spec, dict):
+        raise SceneError("--resume", f"cannot read {str(path)!r} (not a JSON object); start the "
+                                     "ensemble again with --force")
+    return spec
+
+
+def _spec_difference(old: dict, new: dict) -> str:
+    """The first difference between two ensembles, in the user's words: a scene value
+    (``thread.length is 0.0001 there but 0.0002 now``) or an ensemble setting."""
+    from ..scene import first_difference, flatten
+
+    for k in new:
+        if old.get(k) == new[k]:
+            continue
+        if k == "scene_raw" and isinstance(old.get(k), dict):
+            key = first_difference(old[k], new[k])
+            if key is not None:
+                was, now = flatten(old[k]).get(key, "(absent)"), flatten(new[k]).get(key, "(absent)")
+                return f"the scene's {key} is {was!r} there but {now!r} now"
+        name = {"scene": "the scene's name"}.get(k, f"ensemble {k}")
+        return f"{name} is {old.get(k, '(absent)')!r} there but {new[k]!r} now"
+    return "its record lacks " + ", ".join(sorted(set(old) - set(new)) or ["nothing"])
+
+
 def _label(settings: dict) -> str:
     return ", ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}" for k, v in settings.items())
+
+
+#: the keys of a member's record in members.jsonl (besides member and settings)
+_MEMBER_KEYS = ("t50", "t_dep", "Lmax", "L", "status", "max_length_error", "wall_time_s")
 
 
 def _read_done(path: Path) -> dict[int, dict]:
@@ -625,12 +681,18 @@ def _read_done(path: Path) -> dict[int, dict]:
     done = {}
     if not path.is_file():
         return done
-    for line in path.read_text(encoding="utf-8").splitlines():
+    for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
         try:
             r = json.loads(line)
         except json.JSONDecodeError:
             continue
-        done[int(r["member"])] = r
+        # a line that is JSON but not a member's record (damage, an edit) is dropped too:
+        # that member runs again
+        if not (isinstance(r, dict) and isinstance(r.get("member"), int) and
+                isinstance(r.get("settings"), dict) and all(k in r for k in _MEMBER_KEYS) and
+                isinstance(r["status"], str) and isinstance(r["L"], list)):
+            continue
+        done[r["member"]] = r
     write_text_atomic(path, "".join(json.dumps(r) + "\n" for r in done.values()))
     return done
 

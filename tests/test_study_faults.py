@@ -1,0 +1,246 @@
+"""Studies under faults: a full or read-only disk is one line and exit status 5, as for a
+run; a worker process that dies does not end an ``--jobs`` ensemble or sweep (its tasks
+run again in a new pool); SIGTERM to the driver keeps the finished members, stops the
+workers at once and says how to resume; workers whose driver was killed exit."""
+from __future__ import annotations
+
+import contextlib
+import csv
+import errno
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from filament.cli import main
+
+REPO = Path(__file__).resolve().parents[1]
+PINNED = REPO / "scenarios" / "paper" / "pinned_skein.toml"
+ENSEMBLE = REPO / "scenarios" / "ensemble" / "free_skein_force_ratio.toml"
+STUDIES = {
+    "sweep": ["sweep", str(PINNED), "--param", "head.peel.exponent=0.5,1", "--quiet"],
+    "ensemble": ["ensemble", str(ENSEMBLE), "--members", "4", "--quiet"],
+}
+
+
+def run(capsys, argv):
+    code = main([*map(str, argv)])
+    cap = capsys.readouterr()
+    return code, cap.err
+
+
+# ---- full and read-only disks -----------------------------------------------------------
+#: the fsyncs a study makes (its marker, its result table; an ensemble's record of
+#: members): the disk fills before the n-th
+@pytest.mark.parametrize("study, after", [("sweep", 0), ("sweep", 1), ("ensemble", 0),
+                                          ("ensemble", 1), ("ensemble", 2)])
+def test_a_full_disk_is_one_line_and_exit_5(tmp_path, capsys, monkeypatch, study, after):
+    real = os.fsync
+    calls = []
+
+    def fsync(fd):
+        calls.append(fd)
+        if len(calls) > after:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(fd)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    code, err = run(capsys, STUDIES[study] + ["--out", tmp_path / "out"])
+    assert code == 5, err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert "No space left on device" in err and "out/" in err, err   # names the file
+
+
+@pytest.mark.parametrize("study", sorted(STUDIES))
+def test_a_read_only_folder_is_one_line_and_exit_5(tmp_path, capsys, monkeypatch, study):
+    real = Path.mkdir
+
+    def mkdir(self, *a, **kw):
+        if self.name == "out":
+            raise PermissionError(errno.EROFS, "Read-only file system", str(self))
+        return real(self, *a, **kw)
+
+    monkeypatch.setattr(Path, "mkdir", mkdir)
+    code, err = run(capsys, STUDIES[study] + ["--out", tmp_path / "out"])
+    assert code == 5 and err.count("\n") == 1 and "Read-only file system" in err, err
+
+
+# ---- a worker that dies -----------------------------------------------------------------
+_MARK = "FILAMENT_TEST_KILL_ONCE"
+
+
+def _dies_once(*args, **kwargs):
+    """run_batch / run_point, except that the first call anywhere kills its process."""
+    mark = Path(os.environ[_MARK])
+    try:
+        fd = os.open(mark, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        return _real(*args, **kwargs)
+    os.close(fd)
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+_real = None
+
+
+@pytest.mark.parametrize("study", ["ensemble", "sweep"])
+def test_a_killed_worker_is_replaced_and_its_tasks_run_again(tmp_path, capsys, monkeypatch, study):
+    global _real
+    import filament.studies.ensemble as ens
+    import filament.studies.sweep as sw
+
+    module, name = (ens, "run_batch") if study == "ensemble" else (sw, "run_point")
+    ref = tmp_path / "ref"
+    assert run(capsys, STUDIES[study] + ["--out", ref])[0] == 0
+    _real = getattr(module, name)
+    monkeypatch.setattr(module, name, _dies_once)
+    monkeypatch.setenv(_MARK, str(tmp_path / "killed-once"))
+    out = tmp_path / "out"
+    extra = ["--batch", "1"] if study == "ensemble" else []
+    code, err = run(capsys, STUDIES[study] + ["--out", out, "--jobs", "2", *extra])
+    assert (tmp_path / "killed-once").exists()       # a worker did die
+    assert code == 0, err
+    table = "ensemble.csv" if study == "ensemble" else "sweep.csv"
+
+    def rows(d):
+        with open(d / table, newline="") as fh:
+            return [{k: v for k, v in r.items() if k not in ("wall_time_s", "run_dir")}
+                    for r in csv.DictReader(fh)]
+
+    assert rows(out) == rows(ref)
+    if study == "ensemble":
+        members = [json.loads(x)["member"] for x in (out / "members.jsonl").read_text().splitlines()]
+        assert sorted(members) == [0, 1, 2, 3]       # nobody recorded twice
+
+
+def _always_dies(*args, **kwargs):
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def test_workers_that_keep_dying_stop_the_ensemble_in_one_line(tmp_path, capsys, monkeypatch):
+    import filament.studies.ensemble as ens
+    from filament.studies.pool import POOL_RESTARTS
+
+    monkeypatch.setattr(ens, "run_batch", _always_dies)
+    out = tmp_path / "out"
+    code, err = run(capsys, STUDIES["ensemble"] + ["--out", out, "--jobs", "2", "--batch", "1"])
+    assert code == 1 and err.count("\n") == 1 and "Traceback" not in err, err
+    assert f"died {POOL_RESTARTS + 1} times" in err and "--resume" in err, err
+    assert not (out / "ensemble.csv").exists()
+
+
+# ---- signals to the driver ---------------------------------------------------------------
+def _children(pid: int) -> list[int]:
+    try:
+        return [int(x) for x in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        return []
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")
+
+
+def _start_ensemble(tmp_path: Path, out: Path):
+    cmd = [sys.executable, "-m", "filament.cli", "ensemble", str(ENSEMBLE), "--members", "40",
+           "--seed", "4", "--out", str(out), "--batch", "1", "--model", "filament", "--jobs", "2",
+           "--quiet"]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    log = out / "members.jsonl"
+    deadline = time.monotonic() + 180
+    while time.monotonic() < deadline and proc.poll() is None:
+        if log.is_file() and len(log.read_text().splitlines()) >= 3 and len(_children(proc.pid)) >= 2:
+            return cmd, proc
+        time.sleep(0.05)
+    proc.kill()
+    pytest.skip("the ensemble ended (or never started its workers) before it could be signalled")
+
+
+def _gone_within(pids, seconds: float) -> bool:
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if not any(_alive(p) for p in pids):
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def _clean_up(proc, pids) -> None:
+    """A failed case leaves no process of its own behind."""
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
+    for p in pids:
+        if _alive(p):
+            with contextlib.suppress(OSError):
+                os.kill(p, signal.SIGKILL)
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs /proc")
+def test_sigterm_to_an_ensemble_driver_keeps_members_and_stops_workers(tmp_path):
+    out = tmp_path / "e"
+    cmd, proc = _start_ensemble(tmp_path, out)
+    workers = _children(proc.pid)
+    try:
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode == 143, err
+        assert err.count("\n") == 1 and "--resume" in err and "members.jsonl" in err, err
+        assert _gone_within(workers, 10)
+    finally:
+        _clean_up(proc, workers)
+    before = len((out / "members.jsonl").read_text().splitlines())
+    assert main(cmd[3:] + ["--resume"]) == 0
+    members = [json.loads(x)["member"] for x in (out / "members.jsonl").read_text().splitlines()]
+    assert sorted(members) == list(range(40)) and before >= 3
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs /proc")
+def test_workers_of_a_killed_driver_exit(tmp_path):
+    out = tmp_path / "e"
+    _, proc = _start_ensemble(tmp_path, out)
+    workers = _children(proc.pid)
+    try:
+        proc.kill()
+        proc.wait()
+        assert _gone_within(workers, 15), [p for p in workers if _alive(p)]
+    finally:
+        _clean_up(proc, workers)
+
+
+def test_a_full_disk_under_ensemble_frames_is_not_a_member_result(tmp_path, capsys, monkeypatch):
+    """The disk fills while a member writes its frames: the ensemble stops (exit 5), no
+    member records the disk error as its result, and --resume runs that member again."""
+    import filament.output.records as records
+
+    argv = ["ensemble", str(ENSEMBLE), "--members", "3", "--out", str(tmp_path / "e"), "--frames",
+            "--batch", "1", "--model", "filament", "--quiet"]
+    real = records.write_text_atomic
+    calls = []
+
+    def fills_up(path, text):
+        calls.append(path)
+        if Path(path).name == "summary.json" and len(calls) > 8:
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        return real(path, text)
+
+    monkeypatch.setattr(records, "write_text_atomic", fills_up)
+    code, err = run(capsys, argv)
+    assert code == 5 and err.count("\n") == 1 and "summary.json" in err, err
+    lines = [json.loads(x) for x in (tmp_path / "e" / "members.jsonl").read_text().splitlines()]
+    assert all(not r["status"].startswith("error") for r in lines) and len(lines) < 3
+    monkeypatch.setattr(records, "write_text_atomic", real)
+    code, err = run(capsys, argv + ["--resume"])
+    assert code == 0, err
+    lines = [json.loads(x) for x in (tmp_path / "e" / "members.jsonl").read_text().splitlines()]
+    assert sorted(r["member"] for r in lines) == [0, 1, 2]
