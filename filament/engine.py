@@ -201,6 +201,7 @@ class Filament:
         self.nodes_min = N
         self.others = False   # the other threads' scratch in the workspace (filament.multi)
         RG.set_limits(par, self.max_turn, self.max_spacing, N, self.refine, N, self.max_nodes)
+        par[KL.P_MAX_DEFECT] = MAX_RESOLVED_LENGTH_ERROR
         self.par = par
         self.sigma = sigma_grid(N)
         self.model = KL.Model(par=par, fam=int(fam), fpar=np.ascontiguousarray(fpar, float),
@@ -266,8 +267,9 @@ class Filament:
         err = self.max_length_error
         if err > MAX_RESOLVED_LENGTH_ERROR:
             return (f"the thread's length error reached {err:.3g} (at most "
-                    f"{MAX_RESOLVED_LENGTH_ERROR:g} for a resolved run) by t = {self.t:.6g} s; "
-                    "a smaller numerics.dt (or numerics.rtol) keeps it")
+                    f"{MAX_RESOLVED_LENGTH_ERROR:g} for a resolved run) by t = {self.t:.6g} s: "
+                    "the steps are too long for the motion on this grid; a smaller numerics.dt "
+                    "(or error control, numerics.rtol) keeps it")
         turn = float(self.diag[KL.D_MAXTURN])
         if turn > self.max_turn * (1.0 + 1e-9):
             return (f"a shape turned by {turn:.3g} rad between neighbouring segments, above "
@@ -476,6 +478,11 @@ class Filament:
 
     def _after(self, st: int) -> str:
         self._record_birth()
+        if st in (KL.ST_OK, KL.ST_DEPLETED) and self.max_length_error > MAX_RESOLVED_LENGTH_ERROR:
+            # the steps no longer keep the length: what follows would not be a result
+            self.message = self.resolution_problem() + "; the state then kept"
+            self.status = "unresolved"
+            return self.status
         if st == KL.ST_OK:
             return "running"
         if st == KL.ST_DEPLETED:
@@ -550,13 +557,14 @@ class Filament:
                             "without [hydrodynamics]; last good state kept")
         elif diag[KL.D_BADQTY] == KL.BAD_STEP:
             defect = float(diag[KL.D_BADVAL])
-            # the linearisation error grows like the square of the step's displacement
-            suggest = dt * math.sqrt(0.1 / defect)
-            self.status = "blowup"
+            # the linearisation error grows like the square of the step's displacement: the
+            # step that puts it at a quarter of the limit
+            suggest = dt * math.sqrt(0.25 * MAX_RESOLVED_LENGTH_ERROR / defect)
+            self.status = "unresolved"
             self.message = (f"the shape moved too far in one step at t = {t:.6g} s: segments "
-                            f"{100 * defect:.0f} % off their length (dt = {dt:.3g} s outruns the "
-                            f"motion there, e.g. a buckling); numerics.dt <= {suggest:.2g} s "
-                            "would resolve it; last good state kept")
+                            f"{defect:.2g} off their length, above {MAX_RESOLVED_LENGTH_ERROR:g} "
+                            f"(dt = {dt:.3g} s outruns the motion there, e.g. a buckling); "
+                            f"numerics.dt <= {suggest:.2g} s would resolve it; last good state kept")
         else:
             qty = _QUANTITY.get(diag[KL.D_BADQTY], "state")
             self.status = "blowup"
@@ -909,7 +917,7 @@ def _simulate(fil: "Filament", scene: Scene, run_dir, progress) -> dict:
         if progress.stopping or (ckpt_steps and s % ckpt_steps == 0) or stop_now or s >= n_end:
             history.flush(durable=True)
             save_checkpoint(run_dir.checkpoint_dir, fil.state_dict(), checkpoint_meta())
-        progress.update(fil.t, f"L={fil.length:.4g} m")
+        progress.update(fil.t, f"L={fil.length:.4g} m N={fil.nodes}")
         if stop_now:
             stop_reason = "all skeins depleted"
             break
@@ -1029,7 +1037,8 @@ def _run_adaptive(fil, scene, run_dir, progress, history, frames, write_frame, r
             t_ckpt = next_after(real.t, ckpt_dt)
             history.flush(durable=True)
             save_checkpoint(run_dir.checkpoint_dir, real.state_dict(), checkpoint_meta())
-        progress.update(min(real.t, t_end), f"L={real.length:.4g} m dt={real.state.sc[KL.S_DTPREV]:.2e} s")
+        progress.update(min(real.t, t_end), f"L={real.length:.4g} m N={real.nodes} "
+                                            f"dt={real.state.sc[KL.S_DTPREV]:.2e} s")
         if stop_now:
             return "depleted", "all skeins depleted"
         if done:

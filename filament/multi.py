@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from .engine import EXIT_STATUS, ST_UNRESOLVED, Filament, next_after
+from .engine import EXIT_STATUS, MAX_RESOLVED_LENGTH_ERROR, ST_UNRESOLVED, Filament, next_after
 from .kernels import control as KC
 from .kernels import layout as KL
 from .kernels import threads as KT
@@ -236,6 +236,13 @@ class ThreadSet:
             fil._record_birth()
             if self.freeze and self.running[j] and fil.all_depleted:
                 self.running[j] = 0    # error control: the kernel returned at the depletion
+        if st in (KL.ST_OK, KL.ST_DEPLETED):
+            for j, fil in enumerate(self.threads):
+                if fil.max_length_error > MAX_RESOLVED_LENGTH_ERROR:
+                    st, k = ST_UNRESOLVED, j   # the steps no longer keep this thread's length
+                    fil.message = fil.resolution_problem() + "; the state then kept"
+                    fil.status = "unresolved"
+                    break
         if st == KL.ST_OK:
             return "running"
         if st == KL.ST_DEPLETED:
@@ -508,7 +515,8 @@ def _run_fixed(ts, scene, rows, running_rows, write_frame, checkpoint, depletion
             write_frame(ts.threads)
         if progress.stopping or ckpt_steps and s % ckpt_steps == 0 or last:
             checkpoint()
-        progress.update(ts.t, f"{int(ts.running.sum())}/{len(ts)} threads running")
+        progress.update(ts.t, f"{int(ts.running.sum())}/{len(ts)} threads running, "
+                              f"N<={max(f.nodes for f in ts.threads)}")
     if not ts.running.any():
         return "depleted", "all skeins depleted"
     return "running", "reached run.t_end"

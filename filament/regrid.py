@@ -110,14 +110,20 @@ def new_node_count(nodes: int, turn: float, spacing: float, max_turn: float,
     return int(min(max(want + 1, nodes_min), max_nodes))
 
 
-def local_nodes_needed(X: np.ndarray, max_turn: float) -> int:
-    """The nodes a local refinement would need for this shape: each segment split into
-    as many as its neighbours' turns ask for at TARGET of the limit."""
+def local_nodes_needed(X: np.ndarray, max_turn: float, max_spacing: float = 0.0,
+                       nodes_min: int = 2) -> int:
+    """About the nodes a local refinement would need for this shape: segments placed
+    where the thread turns, each turning by TARGET of the limit (the total turn over
+    TARGET * max_turn), plus those the spacing limit asks for along its length, at least
+    ``nodes_min``.  The uniform grid's count over this is the price of uniformity."""
     a = np.diff(X, axis=0)
     c = np.einsum("ij,ij->i", a[:-1], a[1:]) / (np.linalg.norm(a[:-1], axis=1) * np.linalg.norm(a[1:], axis=1))
-    turn = np.arccos(np.clip(c, -1.0, 1.0))
-    seg_turn = np.maximum(np.concatenate([[0.0], turn]), np.concatenate([turn, [0.0]]))
-    return int(np.ceil(np.maximum(seg_turn / (TARGET * max_turn), 1.0)).sum()) + 1
+    total_turn = float(np.arccos(np.clip(c, -1.0, 1.0)).sum())
+    length = float(np.linalg.norm(a, axis=1).sum())
+    need = total_turn / (TARGET * max_turn)
+    if max_spacing > 0.0:
+        need += length / (TARGET * max_spacing)
+    return int(max(nodes_min, math.ceil(need) + 1))
 
 
 def largest_turn(X: np.ndarray, with_node: bool = False):

@@ -91,11 +91,12 @@ def test_serial_equals_processes_and_frames_only_when_asked(tmp_path):
     run_ensemble(scene, spec, tmp_path / "two", model="filament", jobs=2, batch=2)
     serial = read_csv(tmp_path / "serial" / "ensemble.csv")
     assert serial == read_csv(tmp_path / "two" / "ensemble.csv")
-    # every member done, or stopped as unresolved where its length error exceeded 1e-3
+    # every member done, or stopped as unresolved where a step would have left its
+    # segments more than 1e-3 off their length
     assert len(serial) == 12 and all(
         r["status"] in ("depleted", "t_end")
-        or (r["status"].startswith("unresolved: the thread's length error")
-            and float(r["max_length_error"]) > 1e-3) for r in serial)
+        or (r["status"].startswith("unresolved: the shape moved too far")
+            and "off their length" in r["status"]) for r in serial)
     names = sorted(p.name for p in (tmp_path / "serial").iterdir())
     assert names == sorted([MARKER, "ensemble.csv", "ensemble.json", "ensemble_spec.json", "members.jsonl",
                             "t50_cdf.png", "t50_vs_input.png", "unravelled.png"])

@@ -372,12 +372,13 @@ def test_adaptive_steps_with_the_operator():
 
 
 def test_arc_with_free_ends_at_a_long_step():
-    """A 100 um arc (2 rad) with free ends and bending in planar extension, dt = 4e-4 s,
-    some 400 grid bending times: its initial shape has curvature where the free ends impose
+    """A 100 um arc (2 rad) with free ends and bending in planar extension, dt = 1e-4 s,
+    some 100 grid bending times: its initial shape has curvature where the free ends impose
     x_ss = 0, a grid-scale bending force the implicit part relaxes within the first step.
     Taken explicitly that force broke the first steps (segments 67 % off their length at
     t = 8e-4 s); with the first step's local-drag solve first, the run goes on like local
-    drag's and stays within 1 % of its shape."""
+    drag's and stays within 1 % of its shape.  (At dt = 4e-4 s the first step leaves the
+    segments 2.1e-3 off their length and is refused, advising dt <= 1.4e-4 s.)"""
     import tomllib
 
     from filament.scene import parse_scene
@@ -386,7 +387,7 @@ def test_arc_with_free_ends_at_a_long_step():
         'bending_modulus = 0.0', 'bending_modulus = 5.0e-18').replace(
         'shape = "straight"', 'shape = "arc"\narc_angle = 2.0').replace(
         'head_at = [5.0e-4, 0.0, 0.0]', 'head_at = [5.0e-5, 0.0, 0.0]').replace(
-        'nodes = 33', 'nodes = 32').replace('dt = 1.0e-3', 'dt = 4.0e-4')
+        'nodes = 33', 'nodes = 32').replace('dt = 1.0e-3', 'dt = 1.0e-4')
     runs = {}
     for nl in (False, True):
         fil = _filament(parse_scene(tomllib.loads(text.replace("NONLOCAL", str(nl).lower()))))

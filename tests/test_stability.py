@@ -388,15 +388,16 @@ def test_nan_guard_keeps_last_good_tension():
 def test_absurd_dt_returns_blowup():
     """Free thread in extension, dt = 1 s (lambda dt = 10): the explicit flow term diverges.
 
-    Stable means: ``advance`` returns "blowup" or "singular" (not an exception) with a
-    finite last state: no ZeroDivisionError escapes the compiled kernel when end nodes
-    coincide.
+    Stable means: ``advance`` returns "blowup", "singular" or "unresolved" (a step that
+    leaves the segments more than 1e-3 off their length is not accepted) -- not an
+    exception -- with a finite last state: no ZeroDivisionError escapes the compiled
+    kernel when end nodes coincide.
     """
     f = Filament(S.synthetic_scene(flow={"kind": "extension", "rate": 10.0},
                                    numerics={"nodes": 16, "dt": 1.0},
                                    run={"t_end": 1e6, "stop": "t_end"}))
     st = f.advance(2000)
-    assert st in ("blowup", "singular"), st
+    assert st in ("blowup", "singular", "unresolved"), st
     assert finite_state(f)
 
 
@@ -533,7 +534,7 @@ def test_error_control_stops_at_its_floor_with_advice(tmp_path, capsys):
     the grid scale (docs/mixing.md, member 3): with error control and no numerics.dt_min the
     controller asks for ever smaller steps there.  It stops at the floor, 1e-14 of run.t_end,
     with exit 3 and advice, instead of driving dt to 1e-84 s into a singular solve (the
-    grid held at its 128 nodes, the turn limit out of the way)."""
+    grid held at its 128 nodes, the turn limit just below pi: the fold turns by 3.04 rad)."""
     from filament.cli import main
 
     out = tmp_path / "fold"
@@ -542,7 +543,7 @@ def test_error_control_stops_at_its_floor_with_advice(tmp_path, capsys):
                "--set", "numerics.rtol=1e-4", "--set", "output.frames=false",
                # on its own 128 nodes (with refinement, the grid follows the fold until
                # numerics.max_nodes and the run stops unresolved; docs/resolution.md)
-               "--set", "numerics.refine=false", "--set", "numerics.max_turn=3.0",
+               "--set", "numerics.refine=false", "--set", "numerics.max_turn=3.14159",
                "--out", str(out), "--quiet"])
     err = capsys.readouterr().err
     summary = json.loads((out / "summary.json").read_text())

@@ -200,14 +200,15 @@ def test_error_control_shares_the_step_within_the_tolerance(tmp_path):
 
 def test_a_failing_thread_stops_the_run_naming_it(tmp_path, capsys):
     # thread b across the flow: with dt = 0.5 ms (five times L/U) its free tail swings
-    # further than a segment in the first step, which the step refuses
+    # further than a segment in the first step, which the step refuses (its segments would
+    # be off their length by more than 1e-3: status unresolved, exit 1)
     text = BASE.format(name="fail") + THREADS.replace("head_at = [5e-4, 0.0]",
                                                       'head_at = [5e-4, 0.0], angle = "90 deg"')
-    out = run(tmp_path, "fail", text, code=3)
+    out = run(tmp_path, "fail", text, code=1)
     err = capsys.readouterr().err
-    assert "thread 'b' (threads[1])" in err
+    assert "thread 'b' (threads[1])" in err and "numerics.dt <=" in err
     s = summary(out)
-    assert s["status"] == "blowup" and s["threads"]["b"]["status"] == "blowup"
+    assert s["status"] == "unresolved" and s["threads"]["b"]["status"] == "unresolved"
     assert s["threads"]["a"]["status"] == "completed"
 
 

@@ -43,7 +43,10 @@ P_OTHERS = 25    # 1: the other threads' flow (Work.ot_u) is added to the nodes'
 # both are below P_COARSEN_TURN and P_COARSEN_SPACING with more than P_NODES_MIN nodes
 P_MAX_TURN, P_REFINE_TURN, P_COARSEN_TURN = 26, 27, 28
 P_REFINE_SPACING, P_COARSEN_SPACING, P_NODES_MIN = 29, 30, 31
-N_PAR = 32
+#: a new shape whose segments are off their length by more than this (relative) is not
+#: accepted: the step is too long for the motion on this grid
+P_MAX_DEFECT = 32
+N_PAR = 33
 
 # --- indices into the state scalars ``State.sc``
 S_T, S_STEPS, S_FIRST, S_SUB = 0, 1, 2, 3   # S_SUB: 1 once sub-stepping to depletion

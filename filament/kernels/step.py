@@ -46,7 +46,7 @@ from .layout import (BAD_PEEL, BAD_POSITION, BAD_STEP, BAD_TENSION, D_BADNODE, D
                      D_BADVAL, D_CLAMPS, D_DEFECT, D_EXPLICIT, D_LENERR, D_MAXLENERR, D_MAXT,
                      D_MAXTURN, D_TURN, D_TURNNODE, D_COARSEN_AFTER, E_TURN, E_TURNNODE, P_MAX_TURN,
                      P_REFINE_TURN, P_COARSEN_TURN, P_REFINE_SPACING, P_COARSEN_SPACING,
-                     P_NODES_MIN, ST_REGRID,
+                     P_NODES_MIN, P_MAX_DEFECT, ST_REGRID,
                      D_MINT, D_PIVOT, D_T50, D_TDEP0, END_BEAD, END_FREE, P_ALPHA, P_DT, P_E,
                      P_L0, P_LMAX, P_M, P_MU, P_NEGTOL, P_NONLOCAL, P_ORDER1, P_OTHERS, P_R, P_R0,
                      P_SKEIN_FLOW, P_STORED, S_DTPREV, S_DTPREV2, S_FIRST, S_STEPS, S_SUB, S_T,
@@ -61,9 +61,9 @@ from .sphere_flow import add_sphere_flows
 from .skein import (backward_euler_step, depletion_power, end_speeds, explicit_peel_speed, extrapolate_stored,
                     follows_linearised_law, is_skein, near_depletion, stored_thread_update)
 
-#: a step whose segments come out longer or shorter than h by more than this is
-#: refused: the linearisation about the extrapolated shape no longer holds
-MAX_DEFECT = 0.25
+#: a step whose segments come out longer or shorter than h by more than par[P_MAX_DEFECT]
+#: (filament.engine.MAX_RESOLVED_LENGTH_ERROR) is refused: the linearisation about the
+#: extrapolated shape no longer holds
 #: linearise the constraint again about the new shape when a step leaves segments
 #: off their length by more than this (relative), at most MAX_GEOMETRY_PASSES times;
 #: above STIFF_DEFECT the step is taken again as backward Euler first
@@ -645,7 +645,7 @@ def check_new_state(par, st, wk, eta, h_new, defect):
     """The step's status: ST_DEPLETED when an end emptied, else ST_OK, unless the new
     state is not finite (ST_BLOWUP), a thread without bending is compressed beyond
     round-off (ST_ILLPOSED), or the segments are off their length by more than
-    MAX_DEFECT (ST_BLOWUP).  Updates the run's tension and defect diagnostics."""
+    ``par[P_MAX_DEFECT]`` (ST_BLOWUP).  Updates the run's tension and defect diagnostics."""
     return _check_new_state(par, st.diag, wk.ends, wk.Xnew, wk.tau_new, wk.u3, wk.J3, eta,
                             h_new, defect)
 
@@ -691,7 +691,7 @@ def _check_new_state(par, diag, es, Xnew, tau_new, u3, J3, eta, h_new, defect):
             diag[D_BADVAL] = tmin
             return ST_ILLPOSED
     diag[D_DEFECT] = max(diag[D_DEFECT], defect)
-    if defect > MAX_DEFECT:
+    if defect > par[P_MAX_DEFECT]:
         diag[D_BADQTY] = BAD_STEP
         diag[D_BADVAL] = defect
         return ST_BLOWUP
