@@ -140,17 +140,22 @@ def largest_turn(X):
             node = i
     if node == 0:
         return 0.0, 0
-    a = X[node] - X[node - 1]
-    b = X[node + 1] - X[node]
-    dot = 0.0
-    for k in range(d):
-        dot += a[k] * b[k]
+    # at that node, with scalars only (no temporary arrays to compile or allocate)
+    i = node
+    a0 = X[i, 0] - X[i - 1, 0]
+    a1 = X[i, 1] - X[i - 1, 1]
+    b0 = X[i + 1, 0] - X[i, 0]
+    b1 = X[i + 1, 1] - X[i, 1]
     if d == 2:
-        cross = abs(a[0] * b[1] - a[1] * b[0])
+        dot = a0 * b0 + a1 * b1
+        cross = abs(a0 * b1 - a1 * b0)
     else:
-        c0 = a[1] * b[2] - a[2] * b[1]
-        c1 = a[2] * b[0] - a[0] * b[2]
-        c2 = a[0] * b[1] - a[1] * b[0]
+        az = X[i, 2] - X[i - 1, 2]
+        bz = X[i + 1, 2] - X[i, 2]
+        dot = a0 * b0 + a1 * b1 + az * bz
+        c0 = a1 * bz - az * b1
+        c1 = az * b0 - a0 * bz
+        c2 = a0 * b1 - a1 * b0
         cross = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
     return math.atan2(cross, dot), node
 
