@@ -48,6 +48,28 @@ def test_accuracy_figure_titles_are_not_clipped():
     plt.close(fig)
 
 
+def test_accuracy_figure_legends_cover_no_curve():
+    """Each panel's legend lies outside its plotting area (where the curves are), inside
+    the page."""
+    from filament.benchmarks.accuracy import work_precision_figure
+
+    def rows(key, cpu0):
+        return [{"nodes": n, "dt": dt, "integrator": integ, "cpu_s": cpu0 * n / 16 / dt * 1e-4,
+                 key: (1e-2 if integ == "bdf1" else 1e-4) * dt / 1e-4 * (1 + 16 / n)}
+                for integ in ("bdf2", "bdf1") for n in (16, 32, 64, 128, 256)
+                for dt in (4e-4, 2e-4, 1e-4)]
+
+    adaptive = ([{"nodes": 32, "cpu_s": c, "err_t50": e, "err_orient": e}
+                 for c, e in ((3e-3, 1e-4), (1e-2, 1e-5))],) * 2
+    fig = work_precision_figure(rows("err_t50", 5e-3), rows("err_orient", 3e-4), adaptive)
+    fig.canvas.draw()
+    for ax in fig.axes:
+        legend = ax.get_legend()
+        assert legend is not None and _inside(fig, legend)
+        assert not _overlap(legend.get_window_extent(), ax.get_window_extent())
+    plt.close(fig)
+
+
 def test_research_shape_figure_has_one_quantity_per_axis(tmp_path):
     from filament.studies.research import draw_shape_figure
     from filament.scene import load_scene

@@ -306,14 +306,13 @@ def work_precision_figure(aligned, curved, adaptive=None):
     import matplotlib.pyplot as plt
     from matplotlib.ticker import NullFormatter
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6), dpi=120, constrained_layout=True)
-    # titles in two lines: one line of the swing's title is wider than its panel
-    # legends where the curves of each study leave room: between the bdf1 and bdf2
-    # families of (a), above the converged runs of (b)
-    for ax, rows, key, title, where in (
-            (axes[0], aligned, "err_t50", "(a) case S against the reduced model: t50", "center right"),
+    fig, axes = plt.subplots(1, 2, figsize=(11, 5.6), dpi=120, constrained_layout=True)
+    # titles in two lines: one line of the swing's title is wider than its panel;
+    # each legend below its panel, where it covers no curve
+    for ax, rows, key, title in (
+            (axes[0], aligned, "err_t50", "(a) case S against the reduced model: t50"),
             (axes[1], curved, "err_orient", "(b) 45° swing of a held skein's thread:\n"
-                                            "orientation at 0.1 ms", "upper right")):
+                                            "orientation at 0.1 ms")):
         nodes = sorted({r["nodes"] for r in rows})
         colors = {n: plt.cm.viridis(i / max(1, len(nodes) - 1)) for i, n in enumerate(nodes)}
         for integ, marker, ls in (("bdf2", "o", "-"), ("bdf1", "s", "--")):
@@ -334,7 +333,8 @@ def work_precision_figure(aligned, curved, adaptive=None):
         for target in (1e-2, 1e-3, 1e-4):
             ax.axhline(target, color="0.7", lw=0.7, ls=":")
         ax.xaxis.set_minor_formatter(NullFormatter())
-        ax.legend(fontsize=7, ncol=2, loc=where)
+        ax.legend(fontsize=7, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.14),
+                  frameon=False)
         ax.set_xlabel("CPU time of the stepping (s)")
         ax.set_ylabel("relative error")
         ax.set_title(title, fontsize=11)
