@@ -192,10 +192,11 @@ class Filament:
         if self.nonlocal_sbt:
             par[KL.P_NONLOCAL] = 1.0
             par[KL.P_NL_REG] = REGULARISATION * th.radius
+        X = initial_centreline(scene, N, d)
         self.max_turn = nm.max_turn
         self.max_spacing = nm.max_spacing if nm.max_spacing is not None else RG.default_max_spacing(
             th.bending_modulus, scene.fluid.viscosity,
-            self.flow.strain_rate_scale(initial_centreline(scene, N, 3), scene.run.t_end))
+            self.flow.strain_rate_scale(np.pad(X, ((0, 0), (0, 3 - d))), scene.run.t_end))
         self.max_nodes = nm.max_nodes if nm.max_nodes is not None else max(DEFAULT_MAX_NODES, N)
         self.refine = nm.refine
         self.nodes_min = N
@@ -208,7 +209,6 @@ class Filament:
                               tpar=np.ascontiguousarray(self.flow.time_params, float),
                               W=boundary_weights(), sigma=self.sigma)
 
-        X = initial_centreline(scene, N, d)
         diag = np.zeros(KL.N_DIAG)
         diag[KL.D_MINT] = np.inf
         diag[KL.D_MAXT] = -np.inf

@@ -56,7 +56,7 @@ from .layout import (BAD_PEEL, BAD_POSITION, BAD_STEP, BAD_TENSION, D_BADNODE, D
                      E_TDEP, E_V, E_VEXPL, E_VFIX, E_VSTAR, E_W, E_ZETA, N_ENDS)
 from .native import step_solve
 from .interactions import add_other_threads_flow
-from .nonlocal_flow import add_nonlocal_flow
+from .nonlocal_flow import add_nonlocal_flow, thread_length
 from .sphere_flow import add_sphere_flows
 from .skein import (backward_euler_step, depletion_power, end_speeds, explicit_peel_speed, extrapolate_stored,
                     follows_linearised_law, is_skein, near_depletion, stored_thread_update)
@@ -807,9 +807,7 @@ def regrid_wanted(par, st):
     turns by more than P_REFINE_TURN or the spacing exceeds P_REFINE_SPACING (more nodes),
     or both are far inside their limits with more than P_NODES_MIN nodes (fewer)."""
     N = st.X.shape[0]
-    lrem = st.lrem
-    L = par[P_L0] + (par[P_STORED] - lrem[0]) + (par[P_STORED + 1] - lrem[1])
-    h = L / (N - 1)
+    h = thread_length(par, st.lrem) / (N - 1)
     turn = st.diag[D_TURN]
     if turn > par[P_REFINE_TURN] or h > par[P_REFINE_SPACING]:
         return True
