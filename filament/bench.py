@@ -22,6 +22,7 @@ BENCHMARKS = {
     "nonlocal_sbt": "the nonlocal operator in the step: its floor, its effect's convergence, its cost",
     "threads": "many threads in one scene (one compiled step) against one thread's cost",
     "interactions": "threads acting on each other: the exchange of their flows and the coupled step",
+    "stiff_start": "the first stiff steps (start-up drift) and the time order on curved threads at the hagfish stiffness",
     "resolution": "the node count following the thread: mixing members with refinement on and off, the paper's cases",
 }
 

@@ -203,6 +203,7 @@ class Filament:
         self.others = False   # the other threads' scratch in the workspace (filament.multi)
         RG.set_limits(par, self.max_turn, self.max_spacing, N, self.refine, N, self.max_nodes)
         par[KL.P_MAX_DEFECT] = MAX_RESOLVED_LENGTH_ERROR
+        par[KL.P_TEND] = scene.run.t_end
         self.par = par
         self.sigma = sigma_grid(N)
         self.model = KL.Model(par=par, fam=int(fam), fpar=np.ascontiguousarray(fpar, float),
@@ -413,7 +414,8 @@ class Filament:
         return st
 
     def advance_to(self, t_stop: float, max_steps: int = 1 << 62) -> str:
-        """Step until ``t >= t_stop`` (error-controlled runs: the last step may pass it,
+        """Step until ``t >= t_stop`` (error-controlled runs: the last step may pass it, but
+        never ``run.t_end``, on which it lands;
         :meth:`at` gives the state at ``t_stop``), or an event; returns the status."""
         if self.status not in ("running",):
             raise RuntimeError(f"cannot step a filament whose status is {self.status!r}")

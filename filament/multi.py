@@ -166,7 +166,8 @@ class ThreadSet:
         self.clock[KT.C_STEPS] = lead.steps
 
     def advance_to(self, t_stop: float, max_steps: int = 1 << 62) -> str:
-        """Step until ``t >= t_stop`` (error control: the last step may pass it), or an event."""
+        """Step until ``t >= t_stop`` (error control: the last step may pass it, but never
+        ``run.t_end``, on which it lands), or an event."""
         self._check_running()
         if self.adaptive:
             st, k = self._drive(self._start_call, 0)

@@ -91,13 +91,22 @@ def test_free_skein_m_quarter_never_depletes():
 
 
 def test_threshold_stall_without_a_rejection_storm():
+    """Case A with a threshold law (m = 0, P = 2) stalls where R = R0/2: at rtol = 1e-5
+    the controller gets there without a storm of rejected steps (at most 10 %), and the
+    peel speed at run.t_end = 2 s (flow speed U = 1 m/s, peak V = U/2) is below what
+    the run resolves: the stored thread is controlled to a local tolerance of about
+    1.5e-7 of its length per step (:func:`filament.kernels.control.local_tolerance`),
+    so speeds under 1e-7 U are within the error control.  Measured: 5.3e-9 U on the
+    last step, shortened onto t_end, and 3.5e-10 U at the step the controller takes
+    when t_end lies beyond (t = 2.06 s)."""
     f = Filament(S.paper_scene("pinned_thread", {"head.peel.exponent": 0.0,
                                                  "head.peel.force_ratio": 2.0,
                                                  "numerics.rtol": 1e-5, "run.t_end": 2.0}))
     assert f.advance_to(2.0) == "running"
     rejected = int(f.state.sc[7])
     assert rejected <= 0.1 * f.steps, (rejected, f.steps)
-    assert f.peel_speeds[1] < 1e-9
+    assert f.t == 2.0
+    assert f.peel_speeds[1] < 1e-7 * f.scene.flow.speed
 
 
 def test_stiff_wavy_thread_with_a_tolerance():
@@ -117,3 +126,38 @@ def test_stiff_wavy_thread_with_a_tolerance():
     assert (np.diff(e) / e[0]).max() <= 1e-12
     assert int(f.state.sc[7]) <= 0.1 * f.steps
     assert f.state.sc[10] > 1e3 * 3.4e-6
+
+
+def test_stiff_adaptive_run_lands_on_t_end():
+    """An error-controlled run's last step is shortened onto run.t_end: the stiff wave
+    (scenarios/hard/stiff_wave.toml, t_end = 0.02 s) at rtol = 1e-4 ends at t_end to
+    round-off, with every step inside it, and its last state is that time's."""
+    root = Path(__file__).resolve().parents[1]
+    f = Filament(load_scene(root / "scenarios" / "hard" / "stiff_wave.toml", ["numerics.rtol=1e-4"]))
+    t_end = f.scene.run.t_end
+    ts = [f.t]
+    while f.t < t_end:
+        assert f.advance(1) == "running", f.message
+        ts.append(f.t)
+    assert f.t == t_end
+    assert max(ts) == t_end
+    assert np.all(np.diff(ts) > 0)
+
+
+def test_many_threads_adaptive_run_lands_on_t_end(tmp_path):
+    """The same for several threads with one error-controlled clock
+    (scenarios/multi/skein_pair.toml at rtol = 1e-4, cut at t_end = 0.01 s): the
+    summary's final time is run.t_end exactly."""
+    import json
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "pair"
+    r = subprocess.run([sys.executable, "-m", "filament.cli", "run",
+                        str(root / "scenarios" / "multi" / "skein_pair.toml"), "--out", str(out),
+                        "--set", "numerics.rtol=1e-4", "--set", "run.t_end=0.01",
+                        "--set", "run.stop=t_end", "--quiet"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["t_final"] == 0.01

@@ -551,3 +551,24 @@ def test_error_control_stops_at_its_floor_with_advice(tmp_path, capsys):
     assert "needs a step below 1e-14 s" in summary["stop_reason"]
     assert "more numerics.nodes" in summary["stop_reason"] and "singular" not in err
     assert summary["dt_min"] >= 1e-14
+
+
+# ----------------------------------------------------------------------------- start-up
+@pytest.mark.parametrize("dt", [1e-4, 1e-3, 1e-2, 1e-1])
+def test_stiff_start_does_not_move_the_thread(dt):
+    """scenarios/hard/stiff_wave.toml (1 mm, E = 1e-12, free ends, quiescent fluid) at
+    fixed steps 30 to 30,000 times its slowest bending relaxation (3.4 us), to 0.2 s.
+
+    Free in a fluid at rest, the thread straightens about where it is: a resolved run
+    (error control at rtol = 1e-7) moves its centroid by 0.0099 um.  Asserted: the
+    centroid moves by at most 0.1 um at every step size (linearising the second step
+    about the linear extrapolation through the first, backward-Euler one moves it by
+    0.16, 1.6, 16 and 107 um, in proportion to dt; the backward-Euler prediction by
+    0.03-0.04 um), and the bending energy never rises from one step to the next by more
+    than 1e-12 of its initial value (round-off)."""
+    from filament.benchmarks.stiff_start import drift_row
+
+    r = drift_row(dt)
+    assert r["status"] == "running"
+    assert r["drift_um"] <= 0.1, r
+    assert r["rise"] <= 1e-12, r

@@ -27,7 +27,7 @@ import math
 
 from numba import njit
 
-from .layout import (P_ATOL, P_DT, P_DTMAX, P_DTMIN, P_M, P_NONLOCAL, P_RTOL, P_STORED,
+from .layout import (P_ATOL, P_DT, P_DTMAX, P_DTMIN, P_M, P_NONLOCAL, P_RTOL, P_STORED, P_TEND,
                      S_DTHI, S_DTLO,
                      S_DTNEXT, S_DTPREV, S_DTPREV2, S_ERRPREV, S_LIMIT, S_REJECTED, S_STEPS,
                      S_T, ST_BLOWUP, ST_DEPLETED, ST_OK, ST_REGRID)
@@ -139,9 +139,21 @@ def pi_step_factor(err, err_prev):
 
 
 @njit(cache=True, error_model="numpy")
+def landing_step(t, dt, t_end):
+    """The step from ``t`` and whether it lands on ``t_end``: a step that would pass
+    t_end (or stop short of it by less than a millionth of a step) is shortened or
+    stretched to end there, so the run's last state is at t_end, not past it."""
+    left = t_end - t
+    if left > 0.0 and dt >= left * (1.0 - 1e-6):
+        return left, True
+    return dt, False
+
+
+@njit(cache=True, error_model="numpy")
 def advance_adaptive(t_stop, max_steps, model, st, wk):
     """Accepted steps until ``t >= t_stop`` (the last one may pass it: outputs come
-    from dense output), ``max_steps`` steps, or an event.  Returns (status, steps);
+    from dense output; it lands on ``run.t_end``, :func:`landing_step`), ``max_steps``
+    steps, or an event.  Returns (status, steps);
     a step that would need ``dt < numerics.dt_min`` ends with ST_BLOWUP and
     ``S_LIMIT`` naming what forced it (``sc[S_DTNEXT]`` the step it asked for)."""
     par = model.par
@@ -150,6 +162,7 @@ def advance_adaptive(t_stop, max_steps, model, st, wk):
     while done < max_steps and sc[S_T] < t_stop:
         dt = sc[S_DTNEXT]
         dt = min(max(dt, par[P_DTMIN]), par[P_DTMAX])
+        dt, landing = landing_step(sc[S_T], dt, par[P_TEND])
         par[P_DT] = dt
         status = solve_step(model, st, wk)
         if status == ST_REGRID:
@@ -188,6 +201,8 @@ def advance_adaptive(t_stop, max_steps, model, st, wk):
                 fac = min(fac, max(1.0, step_ratio_limit(par, length, st.X.shape[0])))
             sc[S_ERRPREV] = err
         sc[S_DTNEXT] = min(max(dt * fac, par[P_DTMIN]), par[P_DTMAX])
+        if landing:
+            sc[S_T] = par[P_TEND]   # on run.t_end to the last bit
         if status == ST_DEPLETED:
             return status, done
         if regrid_wanted(par, st):

@@ -46,7 +46,9 @@ P_REFINE_SPACING, P_COARSEN_SPACING, P_NODES_MIN = 29, 30, 31
 #: a new shape whose segments are off their length by more than this (relative) is not
 #: accepted: the step is too long for the motion on this grid
 P_MAX_DEFECT = 32
-N_PAR = 33
+#: run.t_end: an error-controlled run's last step is shortened to land on it
+P_TEND = 33
+N_PAR = 34
 
 # --- indices into the state scalars ``State.sc``
 S_T, S_STEPS, S_FIRST, S_SUB = 0, 1, 2, 3   # S_SUB: 1 once sub-stepping to depletion
@@ -94,7 +96,7 @@ Work = namedtuple("Work", "Xs inv pts3 u3 J3 seg tang stiff wstar hist blk rhs "
                           "ot_u ot_prev ot_x ot_tgt ot_f ot_fp ot_w ot_sph ot_probe ot_probe_u ot_probe_prev")
 
 #: per-step end scalars of the step, ``Work.ends`` (their slots are E_*; N_ENDS are used)
-ENDS_SLOTS = 96
+ENDS_SLOTS = 97
 # slots of ``Work.ends`` (two entries each: tail, head)
 E_VFIX, E_LNEXT, E_DEPL, E_TDEP, E_R, E_ZETA = 0, 4, 6, 8, 12, 14
 E_A, E_V, E_KIND, E_ALPHA, E_MEXP, E_PRESCRIBED, E_VSTAR, E_PEEL = 16, 18, 20, 22, 24, 26, 28, 30
@@ -118,6 +120,9 @@ E_KFREE = 90
 E_SEGMIN, E_SEGMAX = 92, 93
 #: the new shape's largest turn between neighbouring segments (rad) and its node
 E_TURN, E_TURNNODE = 94, 95
+#: 1 when the step's backward-Euler prediction was far from the linear extrapolation
+#: (a stiff jump): the next step is predicted too
+E_PREDICT = 96
 
 
 #: State fields a checkpoint saves

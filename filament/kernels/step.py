@@ -53,7 +53,7 @@ from .layout import (BAD_PEEL, BAD_POSITION, BAD_STEP, BAD_TENSION, D_BADNODE, D
                      ST_BLOWUP, ST_DEPLETED, ST_ILLPOSED, ST_OK, ST_SINGULAR, E_A, E_ALPHA, E_B,
                      E_C0, E_DEPL, E_ETA, E_FIRST, E_HA, E_HB, E_HNEW, E_KFREE, E_KIND, E_LNEXT,
                      E_MEXP, E_NEXPL, E_PEEL, E_PRESCRIBED, E_R, E_SEGMAX, E_SEGMIN, E_TCORR,
-                     E_TDEP, E_V, E_VEXPL, E_VFIX, E_VSTAR, E_W, E_ZETA, N_ENDS)
+                     E_TDEP, E_V, E_VEXPL, E_VFIX, E_VSTAR, E_W, E_ZETA, N_ENDS, E_PREDICT)
 from .native import step_solve
 from .interactions import add_other_threads_flow
 from .nonlocal_flow import add_nonlocal_flow, thread_length
@@ -262,6 +262,18 @@ def solve_step(model, st, wk):
     dt = par[P_DT]
     dt_prev = st.sc[S_DTPREV] if st.sc[S_DTPREV] > 0.0 else dt
     first = backward_euler_step(par, st)
+    # the step after the run's first, backward-Euler one is linearised about a
+    # backward-Euler prediction of its shape, not the linear extrapolation: that first
+    # step may relax stiff modes in one go, and a linear extrapolation through the jump
+    # overshoots (a relaxed wave comes out inverted); frozen into this step, such a
+    # shape moves the slow modes by O(dt).  The prediction is L-stable and as accurate
+    # as the extrapolation on a smooth motion (O(dt^2)).  While the prediction and the
+    # extrapolation disagree by more than half the step's motion, the next step is
+    # predicted as well (a stiff start can take several steps to settle).
+    predicting = st.sc[S_FIRST] < 0.0 and not first
+    wk.ends[E_PREDICT] = 0.0
+    if predicting:
+        first = True
     es = wk.ends
     clear_ends(es)
     predictor = st.sc[S_STEPS] == 0.0
@@ -334,6 +346,14 @@ def solve_step(model, st, wk):
         combine(wk, st.code, V[0], V[1])
         seg_min, seg_max = segment_extremes(wk.Xnew)
         defect = relative_length_error(seg_min, seg_max, h_new)
+        if predicting:
+            predicting = False
+            first = False
+            if extrapolation_misses(st.X, st.Xp, wk.Xnew, dt, dt_prev):
+                es[E_PREDICT] = 1.0
+            predict_shape(wk, es)
+            xstar_given = True
+            continue
         if (defect > RELINEARISE_DEFECT and geometry_passes < MAX_GEOMETRY_PASSES
                 and math.isfinite(defect)):
             geometry_passes += 1
@@ -604,6 +624,36 @@ def prescribed_speeds(st, es, dt):
     return True
 
 
+@njit(cache=True, error_model="numpy")
+def extrapolation_misses(X, Xp, Xpred, dt, dt_prev):
+    """Whether the linear extrapolation of ``X`` (from ``Xp``) to the step's end is
+    farther from the prediction ``Xpred`` than half the predicted motion: O(dt) against
+    O(1) of the motion on a smooth path, O(1) after a stiff jump."""
+    _, _, _, ea, eb = bdf_coefficients(dt, dt_prev, False)
+    miss = 0.0
+    move = 0.0
+    xf = X.reshape(-1)
+    xpf = Xp.reshape(-1)
+    yf = Xpred.reshape(-1)
+    for k in range(xf.shape[0]):
+        miss = max(miss, abs(yf[k] - (ea * xf[k] - eb * xpf[k])))
+        move = max(move, abs(yf[k] - xf[k]))
+    return miss > 0.5 * move
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def predict_shape(wk, es):
+    """The shape just solved becomes the point of linearisation of the step's next solve;
+    the ends' depletion events of the solve are cleared."""
+    N, d = wk.Xnew.shape
+    for i in range(N):
+        for a in range(d):
+            wk.Xs[i, a] = wk.Xnew[i, a]
+    for e in range(2):
+        es[E_PRESCRIBED + e] = 0.0
+        es[E_DEPL + e] = 0.0
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def relative_length_error(smin, smax, h):
     """The largest relative deviation from the length h of segments whose squared
@@ -791,7 +841,10 @@ def _commit(par, sigma, X, Xp, Xpp, tau, taup, V_state, Vp, lrem, lremp, lrempp,
     sc[S_DTPREV2] = sc[S_DTPREV]
     sc[S_DTPREV] = dt
     sc[S_STEPS] += 1.0
-    sc[S_FIRST] = 1.0 if status == ST_DEPLETED else 0.0
+    # -1: the next step's shape is predicted by backward Euler (solve_step): after the
+    # run's first step, backward Euler, and after a prediction that found a stiff jump
+    predict = (first and sc[S_STEPS] == 1.0) or es[E_PREDICT] > 0.0
+    sc[S_FIRST] = 1.0 if status == ST_DEPLETED else (-1.0 if predict else 0.0)
     # the new shape's segment extremes, as solve_step found them (X is that shape now)
     err = relative_length_error(es[E_SEGMIN], es[E_SEGMAX], L_new / (N - 1))
     diag[D_LENERR] = err

@@ -32,12 +32,12 @@ import math
 from numba import njit
 from numba.typed import List
 
-from .control import LIMIT_POSITIONS, error_norm, pi_step_factor, rejected_step_factor
+from .control import LIMIT_POSITIONS, error_norm, landing_step, pi_step_factor, rejected_step_factor
 from .interactions import (COUPLING_REFUSE, COUPLING_SETTLE_PASSES, COUPLING_STALL, COUPLING_TOL,
                            MAX_COUPLING_PASSES, exchange_flows, record_spheres,
                            shift_sphere_records)
 from .layout import (BAD_INTERACTION, D_BADQTY, D_BADVAL, E_HNEW, END_SKEIN, END_SKEIN_PINNED,
-                     P_DT, P_DTMAX, P_DTMIN, P_NONLOCAL,
+                     P_DT, P_DTMAX, P_DTMIN, P_NONLOCAL, P_TEND,
                      P_SKEIN_FLOW, S_DTNEXT, S_FIRST, S_LIMIT, S_REJECTED, S_STEPS, S_SUB, S_T,
                      SPH_LATEST, ST_BLOWUP, ST_DEPLETED, ST_OK, ST_REGRID)
 from .nonlocal_flow import step_ratio_limit
@@ -145,6 +145,7 @@ def advance_adaptive_threads(t_stop, max_steps, models, states, works, running, 
         return ST_OK, done, -1
     while done < max_steps and clock[C_T] < t_stop:
         dt = min(max(clock[C_DTNEXT], dtmin), dtmax)
+        dt, landing = landing_step(clock[C_T], dt, par0[P_TEND])
         for k in range(n):
             models[k].par[P_DT] = dt
         failed = solve_all(models, states, works, running, status, interacting, clock)
@@ -194,6 +195,11 @@ def advance_adaptive_threads(t_stop, max_steps, models, states, works, running, 
                 t_new = states[k].sc[S_T]
         done += 1
         clock[C_STEPS] += 1.0
+        if landing:
+            t_new = par0[P_TEND]   # on run.t_end to the last bit
+            for k in range(n):
+                if running[k] != 0:
+                    states[k].sc[S_T] = t_new
         clock[C_T] = t_new
         clock[C_DTPREV] = dt
         clock[C_DTLO] = min(clock[C_DTLO], dt) if clock[C_DTLO] > 0.0 else dt
