@@ -1,6 +1,6 @@
 """``filament convert RUN --to xdmf|vtu``: the frames of a finished run in another format.
 
-* ``--to xdmf``: ``frames.xdmf`` + ``frames.h5`` (one XDMF + HDF5 time series, as
+* ``--to xdmf``: ``frames.xdmf`` + ``frames/frames-*.h5`` (one XDMF + HDF5 time series, as
   ``output.format = "xdmf"`` writes it; :mod:`filament.output.xdmf`);
 * ``--to vtu``: one VTK unstructured-grid file per frame and part, written by meshio,
   ``vtu/thread_000000.vtu``, ``vtu/skeins_000000.vtu``, listed with their times and
@@ -48,7 +48,7 @@ def _skein_list(skeins: dict | None) -> list[dict]:
 
 
 def to_xdmf(run: Path, out: Path, progress=None) -> Path:
-    """Write the frames of ``run`` as ``out/frames.xdmf`` + ``out/frames.h5``."""
+    """Write the frames of ``run`` as ``out/frames.xdmf`` + ``out/frames/frames-*.h5``."""
     from .output.xdmf import XdmfFrameSeries
 
     n = len(frame_times(run))
@@ -143,8 +143,12 @@ def main(args) -> int:
         raise SceneError("--to", f"must differ from the run's own frame format, got {args.to!r} "
                                  f"for a run written as {fmt}")
     out = Path(args.out) if args.out else run
-    targets = [out / "frames.xdmf", out / "frames.h5"] if args.to == "xdmf" else \
-        [out / "frames_vtu.pvd", out / "vtu"]
+    if args.to == "xdmf":   # frames/ may hold the run's own .vtp files: only the .h5 files are targets
+        from .output.xdmf import H5_NAME, frame_files
+
+        targets = [out / "frames.xdmf", out / H5_NAME] + [p for p in frame_files(out) if p.name != H5_NAME]
+    else:
+        targets = [out / "frames_vtu.pvd", out / "vtu"]
     existing = [p for p in targets if p.exists()]
     if existing and not args.force:
         raise SceneError("--out", f"{str(existing[0])!r} already exists; use --force to replace it")

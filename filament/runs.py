@@ -7,7 +7,8 @@
 >>> mesh["thread"].point_data["tension"], mesh["spheres"]
 
 Frames are read from ``frames.pvd`` + ``frames/*.vtp`` or from ``frames.xdmf`` +
-``frames.h5`` (``output.format = "xdmf"``), whichever the run has, one frame at a
+``frames/frames-*.h5`` (``output.format = "xdmf"``; also the single ``frames.h5`` of that
+layout), whichever the run has, one frame at a
 time when it is asked for.  Each frame is a :class:`pyvista.MultiBlock` with the
 blocks
 
@@ -88,11 +89,6 @@ def _read_vtp(path: Path) -> dict:
 
 
 # --------------------------------------------------------------------------- .xdmf series
-def _xdmf_keys(h5) -> list[str]:
-    thread = h5["thread"]
-    return sorted(k for k in thread.keys() if thread[k].attrs.get("complete", False))
-
-
 def _strings(values) -> list[str]:
     return [v.decode() if isinstance(v, bytes) else str(v) for v in values]
 
@@ -108,7 +104,7 @@ def _read_h5_group(g) -> dict:
 
 
 def _xdmf_frame(h5, key: str) -> dict:
-    """The frame stored under ``key`` in an open ``frames.h5``, as :func:`read_frame_arrays`."""
+    """The frame stored under ``key`` in an open frame file, as :func:`read_frame_arrays`."""
     thread = _read_h5_group(h5["thread"][key])
     skeins = _read_h5_group(h5["skeins"][key]) if key in h5.get("skeins", {}) else None
     return {"t": float(h5["thread"][key].attrs["t"]), "thread": thread, "skeins": skeins}
@@ -122,10 +118,9 @@ def frame_times(run_path: str | Path) -> np.ndarray:
     if fmt == "vtp":
         return np.array([e["t"] for e in _vtp_entries(run_path)])
     if fmt == "xdmf":
-        import h5py
+        from .output.xdmf import stored_frames
 
-        with h5py.File(run_path / "frames.h5", "r") as h5:
-            return np.array([float(h5["thread"][k].attrs["t"]) for k in _xdmf_keys(h5)])
+        return np.array([t for _, _, t in stored_frames(run_path)])
     return np.zeros(0)
 
 
@@ -147,8 +142,11 @@ def read_frame_arrays(run_path: str | Path, index: int) -> dict:
     if fmt == "xdmf":
         import h5py
 
-        with h5py.File(run_path / "frames.h5", "r") as h5:
-            return _xdmf_frame(h5, _xdmf_keys(h5)[index])
+        from .output.xdmf import stored_frames
+
+        path, key, _ = stored_frames(run_path)[index]
+        with h5py.File(path, "r") as h5:
+            return _xdmf_frame(h5, key)
     raise FileNotFoundError(f"{run_path} has no frames (frames.pvd or frames.xdmf)")
 
 

@@ -428,8 +428,8 @@ class Output:
     frames: bool = setting(True, "boolean", doc="write VTK frames")
     flow: bool = setting(False, "boolean", doc="write the background flow on a grid too")
     format: str = setting("vtp", "string", choices=("vtp", "xdmf"),
-                          doc="frames as frames.pvd + frames/*.vtp, or as one frames.xdmf + frames.h5 "
-                              "series (h5py; for 10^4+ frames)")
+                          doc="frames as frames.pvd + frames/*.vtp, or as one frames.xdmf series + "
+                              "frames/frames-*.h5 (h5py; for 10^4+ frames)")
 
 
 @dataclass(frozen=True)

@@ -126,26 +126,62 @@ def test_pyvista_reads_every_xdmf_frame_with_its_point_count(runs):
         assert frame["skeins"].n_points == 2
 
 
-def test_xdmf_stores_one_topology_per_point_count(runs, tmp_path):
-    """Each frame's grid names the polyline topology of its own point count; a count that
-    comes back, or does not change, shares the one stored for it."""
+def _topologies_by_file(run: Path) -> dict[str, list[str]]:
+    """Each frame file of an XDMF run -> the topologies stored in it."""
     import h5py
 
-    with h5py.File(runs["xdmf"] / "frames.h5", "r") as h5:
-        assert sorted(h5["topology"]) == sorted(["line_20", "line_37", "line_80", "vertex_2"])
-        for n in COUNTS:
-            conn = h5["topology"][f"line_{n}"][()]
-            np.testing.assert_array_equal(conn, np.column_stack([np.arange(n - 1), np.arange(1, n)]))
-    text = (runs["xdmf"] / "frames.xdmf").read_text()
-    for n in COUNTS:
-        assert text.count(f"frames.h5:/topology/line_{n}<") == 1
-    # 5 frames: 20, 37, 20, 20, 37 points: still two line topologies
-    run = write_one_thread(tmp_path / "again", "xdmf", counts=[20, 37, 20, 20, 37],
-                           times=[0.0, 0.25, 0.5, 0.75, 1.0])
-    with h5py.File(run / "frames.h5", "r") as h5:
-        assert sorted(h5["topology"]) == ["line_20", "line_37", "vertex_2"]
+    from filament.output.xdmf import frame_files
+
+    out = {}
+    for path in frame_files(run):
+        with h5py.File(path, "r") as h5:
+            out[f"frames/{path.name}"] = sorted(h5["topology"])
+    return out
+
+
+def _grid_counts_by_file(run: Path) -> dict[str, list[int]]:
+    """Each frame file the index names -> the point counts of its thread grids, in order."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(run / "frames.xdmf").getroot()
+    thread = [g for g in root.iter("Grid") if g.get("Name") == "thread" and g.get("GridType") == "Collection"][0]
+    out: dict[str, list[int]] = {}
+    for grid in thread.findall("Grid"):
+        file, path = grid.find("Topology/DataItem").text.split(":", 1)
+        n = int(path.rsplit("_", 1)[1])
+        assert grid.find("Geometry/DataItem").text.startswith(f"{file}:"), "a grid's arrays in another file"
+        out.setdefault(file, []).append(n)
+    return out
+
+
+def test_xdmf_stores_one_topology_per_point_count(runs, tmp_path):
+    """Each frame's grid names the polyline topology of its own point count, in its own
+    file; a count that comes back in the same file, or does not change, shares the one
+    stored for it there."""
+    import h5py
+
+    from filament.output.xdmf import frame_files
+
+    for path in frame_files(runs["xdmf"]):
+        with h5py.File(path, "r") as h5:
+            for name, conn in h5["topology"].items():
+                n = int(name.split("_")[1])
+                want = (np.column_stack([np.arange(n - 1), np.arange(1, n)]) if name.startswith("line")
+                        else np.arange(n).reshape(-1, 1))
+                np.testing.assert_array_equal(conn[()], want, err_msg=name)
+    assert [n for ns in _grid_counts_by_file(runs["xdmf"]).values() for n in ns] == COUNTS
+    # 5 frames: 20, 37, 20, 20, 37 points, one file (a checkpoint after the last): two line topologies
+    run = tmp_path / "again"
+    series = open_frame_series(run, "xdmf", fsync=False)
+    series._index_at = 10 ** 9      # no index rewrite, so no new file, before the end
+    for t, n in zip([0.0, 0.25, 0.5, 0.75, 1.0], [20, 37, 20, 20, 37]):
+        fr = _frame(n, t)
+        series.write(fr["t"], fr["points"], fr["point_data"], skeins=fr["skeins"], field_data=fr["field_data"])
+    series.close()
+    assert _topologies_by_file(run) == {"frames/frames-000000.h5": ["line_20", "line_37", "vertex_2"]}
     text = (run / "frames.xdmf").read_text()
-    assert text.count("frames.h5:/topology/line_20<") == 3 and text.count("frames.h5:/topology/line_37<") == 2
+    assert text.count("frames/frames-000000.h5:/topology/line_20<") == 3
+    assert text.count("frames/frames-000000.h5:/topology/line_37<") == 2
 
 
 def test_pyvista_reads_every_thread_of_every_vtm_frame_with_its_point_count(runs):
@@ -250,30 +286,38 @@ def test_a_resumed_series_keeps_the_earlier_counts_and_takes_a_new_one(tmp_path,
     reader.set_active_time_value(1.0)
     frame = reader.read()
     _check_thread(frame[0] if kind == "vtp" else frame["thread"], 55, 1.0)
-    if kind == "xdmf":
-        import h5py
+    if kind == "xdmf":    # the dropped frame's file (80 points) is gone; the new one has 55
+        assert _topologies_by_file(run) == {"frames/frames-000000.h5": ["line_20", "vertex_2"],
+                                            "frames/frames-000001.h5": ["line_37", "vertex_2"],
+                                            "frames/frames-000002.h5": ["line_55", "vertex_2"]}
 
-        with h5py.File(run / "frames.h5", "r") as h5:    # the dropped frame's 80 too: harmless
-            assert {"line_20", "line_37", "line_55"} <= set(h5["topology"])
 
-
-def test_a_resume_makes_the_topologies_anew_not_from_the_killed_file(tmp_path):
-    """A run killed while it stored the segments of a new point count (80) leaves them in
-    ``frames.h5`` unfinished; the resumed run writing a frame of 80 points again gives it
-    whole segments, made anew, as it does those of the frames it keeps."""
-    import h5py
+def test_a_resume_drops_the_file_a_kill_left_open_and_copies_a_cut_one(tmp_path):
+    """A run killed while it wrote a file leaves it under its temporary name, unfinished
+    (here: garbage); a resume removes it unread.  A resume from a time inside a closed
+    file copies that file's frames up to it into a new file (its segments made anew) and
+    leaves the old one unchanged until the new one replaces it."""
     import pyvista as pv
 
     run = write_one_thread(tmp_path / "run", "xdmf")
-    with h5py.File(run / "frames.h5", "a") as h5:      # what the kill left: garbage, no frame
-        h5["topology"]["line_80"][...] = 0
-        h5["topology"]["line_37"][5:] = 0
-        del h5["thread"]["000002"].attrs["complete"]
+    (run / "frames" / ".frames-000003.h5.tmp4242").write_bytes(b"\x89HDF\r\n\x1a\n" + bytes(300))
     write_one_thread(run, "xdmf", counts=[80], times=[1.0], resume_at=0.5)
-    with h5py.File(run / "frames.h5", "r") as h5:
-        for n in (37, 80):
-            np.testing.assert_array_equal(h5["topology"][f"line_{n}"][()],
-                                          np.column_stack([np.arange(n - 1), np.arange(1, n)]))
+    assert sorted(p.name for p in (run / "frames").iterdir()) == [
+        "frames-000000.h5", "frames-000001.h5", "frames-000002.h5"]
+    # a file of two frames (37 and 80 points), resumed between them
+    run = tmp_path / "cut"
+    series = open_frame_series(run, "xdmf", fsync=False)
+    for t, n in zip(TIMES, COUNTS):
+        fr = _frame(n, t)
+        series.write(fr["t"], fr["points"], fr["point_data"], skeins=fr["skeins"], field_data=fr["field_data"])
+        if t == 0.0:
+            series._index_at = 10 ** 9      # frames 1 and 2 in one file
+    series.close()
+    assert _grid_counts_by_file(run) == {"frames/frames-000000.h5": [20], "frames/frames-000001.h5": [37, 80]}
+    write_one_thread(run, "xdmf", counts=[80], times=[1.0], resume_at=0.5)
+    assert _topologies_by_file(run) == {"frames/frames-000000.h5": ["line_20", "vertex_2"],
+                                        "frames/frames-000001.h5": ["line_37", "vertex_2"],
+                                        "frames/frames-000002.h5": ["line_80", "vertex_2"]}
     reader = pv.get_reader(run / "frames.xdmf")
     for t, n in zip(TIMES, COUNTS):
         reader.set_active_time_value(t)
@@ -339,6 +383,8 @@ def test_xdmf_killed_while_the_point_count_changes_resumes_whole(tmp_path):
     import h5py
     import pyvista as pv
 
+    from filament.output.xdmf import frame_files
+
     rng = random.Random(20261224)
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     resume, kept = None, []
@@ -361,12 +407,13 @@ def test_xdmf_killed_while_the_point_count_changes_resumes_whole(tmp_path):
         assert series.times == [1e-3 * k for k in range(round(resume / 1e-3) + 1)], "frames lost"
         series.close()
         kept.append(series.frame_count)
-        with h5py.File(tmp_path / "frames.h5", "r") as h5:
-            for name, conn in h5["topology"].items():
-                n = int(name.split("_")[1])
-                want = (np.column_stack([np.arange(n - 1), np.arange(1, n)]) if name.startswith("line")
-                        else np.arange(n).reshape(-1, 1))
-                np.testing.assert_array_equal(conn[()], want, err_msg=name)
+        for path in frame_files(tmp_path):
+            with h5py.File(path, "r") as h5:
+                for name, conn in h5["topology"].items():
+                    n = int(name.split("_")[1])
+                    want = (np.column_stack([np.arange(n - 1), np.arange(1, n)]) if name.startswith("line")
+                            else np.arange(n).reshape(-1, 1))
+                    np.testing.assert_array_equal(conn[()], want, err_msg=name)
         reader = pv.get_reader(tmp_path / "frames.xdmf")
         assert len(reader.time_values) == series.frame_count
         for k in sorted({0, series.frame_count // 2, series.frame_count - 1}):

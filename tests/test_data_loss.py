@@ -95,6 +95,24 @@ def test_run_force_removes_only_what_the_run_wrote(tmp_path, capsys):
     assert tomllib.loads((d / "scene.toml").read_text())["thread"]["length"] == 1.1e-4  # the new run's
 
 
+def test_run_force_removes_the_xdmf_frame_files_and_keeps_the_users(tmp_path, capsys):
+    """An XDMF run replaced by a .vtp run with --force: its index and HDF5 frame files go
+    (also one a kill left under its temporary name), an HDF5 file of the user's stays."""
+    d = tmp_path / "run"
+    code, _, err = run(capsys, "run", PINNED, "--out", d, *SMALL, "--set", "output.format=xdmf")
+    assert code == 0, err
+    ours = sorted(p.name for p in (d / "frames").iterdir())
+    assert ours and all(n.startswith("frames-") and n.endswith(".h5") for n in ours), ours
+    (d / "frames" / ".frames-009999.h5.tmp4242").write_bytes(b"a file a kill left")
+    (d / "frames" / "mine.h5").write_bytes(b"keep me")
+    code, _, err = run(capsys, "run", PINNED, "--out", d, "--force", *SMALL)
+    assert code == 0, err
+    assert not (d / "frames.xdmf").exists()
+    names = sorted(p.name for p in (d / "frames").iterdir())
+    assert "mine.h5" in names and not [n for n in names if n.startswith(("frames-", ".frames-"))], names
+    assert sorted(Path(e["file"]).name for e in _pvd(d)) == sorted(n for n in names if n != "mine.h5")
+
+
 def test_study_force_keeps_files_the_user_added(tmp_path, capsys):
     out = tmp_path / "ens"
     argv = ["ensemble", ENSEMBLE, "--out", out, "--members", "2", "--quiet"]

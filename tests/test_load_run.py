@@ -4,6 +4,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -74,7 +75,9 @@ def test_frames_are_named_pyvista_blocks_matching_the_files(engine_runs):
 
 def test_xdmf_run_loads_the_same_as_the_vtp_run(engine_runs):
     a, b = filament.load_run(engine_runs["vtp"]), filament.load_run(engine_runs["xdmf"])
-    assert sorted(p.name for p in b.path.iterdir() if p.name.startswith("frames")) == ["frames.h5", "frames.xdmf"]
+    assert sorted(p.name for p in b.path.iterdir() if p.name.startswith("frames")) == ["frames", "frames.xdmf"]
+    files = sorted(p.name for p in (b.path / "frames").iterdir())
+    assert files and all(re.fullmatch(r"frames-\d{6}\.h5", f) for f in files), files
     np.testing.assert_array_equal(a.times, b.times)
     for name in a.history:
         np.testing.assert_array_equal(a.history[name], b.history[name])

@@ -49,9 +49,12 @@ def runs(tmp_path_factory):
 
 
 # --------------------------------------------------------------------------- XDMF frames
-def test_xdmf_series_is_two_files_read_back_by_meshio(runs):
+def test_xdmf_series_is_an_index_and_a_few_hdf5_files_read_back_by_meshio(runs):
     _, xd = runs
-    assert sorted(p.name for p in xd.iterdir()) == ["frames.h5", "frames.xdmf", "history.csv"]
+    assert sorted(p.name for p in xd.iterdir()) == ["frames", "frames.xdmf", "history.csv"]
+    # a new file after each rewrite of the index (frames 1, 2, 4) and none left being written
+    assert sorted(p.name for p in (xd / "frames").iterdir()) == [
+        "frames-000000.h5", "frames-000001.h5", "frames-000002.h5", "frames-000004.h5"]
     with meshio.xdmf.TimeSeriesReader(xd / "frames.xdmf") as reader:
         points, cells = reader.read_points_cells()
         assert reader.num_steps == 6

@@ -123,7 +123,7 @@ sys.exit(main(sys.argv[1:]))
 
 def test_xdmf_run_killed_after_a_checkpoint_resumes_every_frame(tmp_path):
     """output.format = "xdmf": a run killed between checkpoints keeps, on --resume, every
-    frame up to its checkpoint (frames.h5 is not thrown away) and ends with the frames,
+    frame up to its checkpoint (its closed frame files are kept) and ends with the frames,
     history and results of the uninterrupted run."""
     h5py = pytest.importorskip("h5py")
     xdmf = ["--set", "output.format=xdmf"]
@@ -133,8 +133,11 @@ def test_xdmf_run_killed_after_a_checkpoint_resumes_every_frame(tmp_path):
     argv = _cmd(out, *xdmf)[3:]  # after "python -m filament.cli"
     p = subprocess.run([sys.executable, "-c", KILL_AFTER_CHECKPOINT, *argv], env=_env(), cwd=ROOT)
     assert p.returncode == -signal.SIGKILL
-    with h5py.File(out / "frames.h5", "r") as h5:  # a killed run's file opens
-        before = {k: float(g.attrs["t"]) for k, g in h5["thread"].items() if g.attrs.get("complete")}
+    from filament.output.xdmf import frame_files, stored_frames
+
+    # what the kill left: closed files that open, one left under its temporary name
+    before = {k: t for _, k, t in stored_frames(out)}
+    assert [p.name for p in (out / "frames").iterdir() if p.name.startswith(".")], "no file was being written"
     p = subprocess.run(_cmd(out, *xdmf, "--resume"), env=_env(), cwd=ROOT, capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     assert "new frame series" not in p.stderr, p.stderr
@@ -143,12 +146,17 @@ def test_xdmf_run_killed_after_a_checkpoint_resumes_every_frame(tmp_path):
     want = json.loads((ref / "summary.json").read_text())
     for key in ("t50", "t_dep", "L_final", "steps", "events", "stop_reason"):
         assert got[key] == want[key], key
-    with h5py.File(out / "frames.h5", "r") as a, h5py.File(ref / "frames.h5", "r") as b:
-        assert sorted(a["thread"]) == sorted(b["thread"])
-        for k in b["thread"]:
-            assert a["thread"][k].attrs["t"] == b["thread"][k].attrs["t"]
-            for name in b["thread"][k]:
-                assert (a["thread"][k][name][()] == b["thread"][k][name][()]).all(), (k, name)
+    # the same files, each with the same frames: the resumed run began its files where the
+    # uninterrupted one did
+    assert [p.name for p in frame_files(out)] == [p.name for p in frame_files(ref)]
+    assert sorted(os.listdir(out / "frames")) == sorted(os.listdir(ref / "frames"))
+    for pa, pb in zip(frame_files(out), frame_files(ref)):
+        with h5py.File(pa, "r") as a, h5py.File(pb, "r") as b:
+            assert sorted(a["thread"]) == sorted(b["thread"])
+            for k in b["thread"]:
+                assert a["thread"][k].attrs["t"] == b["thread"][k].attrs["t"]
+                for name in b["thread"][k]:
+                    assert (a["thread"][k][name][()] == b["thread"][k][name][()]).all(), (k, name)
     assert (out / "frames.xdmf").read_text() == (ref / "frames.xdmf").read_text()
     # the resumed series kept the frames written before the kill up to the checkpoint
     assert len(before) > 3

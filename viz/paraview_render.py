@@ -10,7 +10,7 @@ directory layout is described in docs/output.md.  A run of one thread has the bl
 (the skeins as sphere surfaces, not used here); a run of several threads
 (``[[threads]]``, one ``.vtm`` per frame) has a block per thread, by name, each holding
 those three.  A run written as XDMF (``output.format = "xdmf"``: ``frames.xdmf`` +
-``frames.h5``, no ``frames.pvd``) is read with ParaView's XDMF Reader, whose blocks are
+``frames/frames-*.h5``, no ``frames.pvd``) is read with ParaView's XDMF Reader, whose blocks are
 ``thread`` and ``skeins``; its frame values are not field data there, so a thread's
 length is that of its ``arclength`` array.  A thread's point count may change from frame
 to frame in either format.

@@ -8,14 +8,15 @@ skein points + skein spheres + the .pvd rewrite) for
 * ``vtk``: the same thread file through ``vtkXMLPolyDataWriter`` (appended raw),
   for comparison — the reason the numpy writer is the default;
 * ``xdmf``: :class:`filament.output.xdmf.XdmfFrameSeries` (``output.format = "xdmf"``:
-  one HDF5 file and its XDMF index), fsync on and off;
+  HDF5 files and their XDMF index), fsync on and off;
 
 and the cost relative to one time step at the engine's target speed of 1e7
 node-steps/s (``cost / (N * 1e-7 s)``): a value of 20 means one frame costs as
 much as 20 steps.  ``--series F`` then writes whole series of F frames (N = the
 first size, fsync off as in runs) in both formats and prints the total time, the
-worst single frame (the XDMF index is rewritten after frames 1, 2, 4, ..., every
-256th and then every further eighth), the number of files and the bytes.  A benchmark measures, never asserts.
+worst single frame (the XDMF index is rewritten, and a new HDF5 file begun, after
+frames 1, 2, 4, ..., every 256th and then every further eighth), the number of files and
+the bytes.  A benchmark measures, never asserts.
 """
 from __future__ import annotations
 

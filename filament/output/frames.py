@@ -15,11 +15,12 @@ PARTS = {0: "thread", 1: "skeins", 2: "spheres"}
 
 
 class XdmfPart:
-    """The ``thread`` or ``skeins`` part of the frame stored as ``key`` (``"000123"``) in an
-    XDMF series (``frames.xdmf`` + ``frames.h5``), read when :meth:`read` is called."""
+    """The ``thread`` or ``skeins`` part of the frame stored as ``key`` (``"000123"``) in the
+    HDF5 file ``file`` of an XDMF series (``frames.xdmf`` + ``frames/frames-*.h5``), read
+    when :meth:`read` is called."""
 
-    def __init__(self, run: Path, key: str, part: str):
-        self.run, self.key, self.part = Path(run), key, part
+    def __init__(self, file: Path, key: str, part: str):
+        self.file, self.key, self.part = Path(file), key, part
 
     def read(self):
         """The part as a :class:`pyvista.PolyData` (as :func:`filament.load_run` gives it)."""
@@ -27,12 +28,12 @@ class XdmfPart:
 
         from ..runs import _xdmf_frame, frame_multiblock
 
-        with h5py.File(self.run / "frames.h5", "r") as h5:
+        with h5py.File(self.file, "r") as h5:
             arrays = _xdmf_frame(h5, self.key)
         return frame_multiblock(arrays)[self.part]
 
     def __repr__(self) -> str:
-        return f"XdmfPart({str(self.run)!r}, {self.key!r}, {self.part!r})"
+        return f"XdmfPart({str(self.file)!r}, {self.key!r}, {self.part!r})"
 
 
 def read_part(pv, part):
@@ -49,15 +50,10 @@ def load_frames(run: Path) -> list[dict]:
     """
     run = Path(run)
     if not (run / "frames.pvd").is_file() and (run / "frames.xdmf").is_file():
-        import h5py
+        from .xdmf import stored_frames
 
-        from ..runs import _xdmf_keys
-
-        with h5py.File(run / "frames.h5", "r") as h5:   # the complete frames, in order
-            keys = _xdmf_keys(h5)
-            times = [float(h5["thread"][k].attrs["t"]) for k in keys]
-        return [{"t": t, "thread": XdmfPart(run, k, "thread"), "skeins": XdmfPart(run, k, "skeins")}
-                for k, t in zip(keys, times)]
+        return [{"t": t, "thread": XdmfPart(f, k, "thread"), "skeins": XdmfPart(f, k, "skeins")}
+                for f, k, t in stored_frames(run)]   # the complete frames, in order
     frames: dict[float, dict] = {}
     for e in read_pvd(run / "frames.pvd"):
         path = run / e["file"]

@@ -55,7 +55,7 @@ _RUN_TOP_FILES = ("summary.json", "history.csv", "frames.pvd", "frames.xdmf", "f
 #: the file that marks a folder as a run folder: written first, when a run creates or enters it
 RUN_MARKER = ".filament-run"
 #: the files a run writes in frames/ (or a thread's folder in it) and in checkpoints/
-_FRAME_FILE = re.compile(r"^((thread|skeins|spheres)_\d{6,}\.vtp|frame_\d{6,}\.vtm)$")
+_FRAME_FILE = re.compile(r"^((thread|skeins|spheres)_\d{6,}\.vtp|frame_\d{6,}\.vtm|frames-\d{6,}\.h5)$")
 _CHECKPOINT_FILE = re.compile(r"^checkpoint_\d+\.npz$")
 #: a temporary file of write-then-rename: ``.NAME.tmpPID``
 _TMP_FILE = re.compile(r"^\.(.+)\.tmp\d+$")

@@ -1,51 +1,69 @@
-"""Frames as one XDMF + HDF5 time series (``output.format = "xdmf"``).
+"""Frames as one XDMF index + HDF5 files (``output.format = "xdmf"``).
 
 A run directory gets, instead of ``frames.pvd`` and ``frames/*.vtp``::
 
-    frames.xdmf    the XML index: two temporal collections, "skeins" and "thread"
-    frames.h5      the arrays: /thread/<frame>/points, .../tension, ...,
-                   /skeins/<frame>/points, .../radius, ..., /topology/...
+    frames.xdmf               the XML index: two temporal collections, "skeins" and "thread"
+    frames/frames-000120.h5   the arrays of frames 120, 121, ... (up to the next file's first):
+                              /thread/<frame>/points, .../tension, ...,
+                              /skeins/<frame>/points, .../radius, ..., /topology/...
 
-Two files instead of three per frame: for runs of 10^4 frames and more, where tens of
+A file holds the frames of one stretch of the run: a new one begins after each checkpoint
+and after each rewrite of the index (below), and is named after its first frame.  Tens of
+files instead of three per frame: for runs of 10^4 frames and more, where tens of
 thousands of .vtp files are slow to list, copy and open.  ParaView opens
 ``frames.xdmf`` (XDMF3 reader) as one time series whose blocks are named "thread"
 and "skeins"; :class:`meshio.xdmf.TimeSeriesReader` reads it too (it sees the
 "thread" collection, the last one).  Each frame has its own geometry (the thread
 moves); its polyline topology (N - 1 two-node segments) is stored once per node
-count, ``/topology/line_<N>``, and each frame's grid names the one of its own count, so
-the node count may change from frame to frame.  The skein spheres (part 2 of the .vtp
-series) are not written: ParaView draws them as glyphs of ``radius``.  Frame-level values (``TimeValue``, ``L``,
-``tail_R``, ...) are HDF5 attributes of each frame's group and ``Information``
-elements of its grid.
+count in each file, ``/topology/line_<N>``, and each frame's grid names the one of its
+own count in its own file, so the node count may change from frame to frame.  The skein
+spheres (part 2 of the .vtp series) are not written: ParaView draws them as glyphs of
+``radius``.  Frame-level values (``TimeValue``, ``L``, ``tail_R``, ...) are HDF5
+attributes of each frame's group and ``Information`` elements of its grid.
 
-The file layout is meshio's (one HDF5 dataset per array and frame, referenced as
-``frames.h5:/path``), written here with h5py directly: meshio's
-``TimeSeriesWriter`` keeps one static geometry for all steps, holds the whole XML
-until it is closed and puts the .h5 file in the current folder.
+The layout inside a file is meshio's (one HDF5 dataset per array and frame, referenced as
+``frames/frames-000120.h5:/path``, relative to the index), written here with h5py
+directly: meshio's ``TimeSeriesWriter`` keeps one static geometry for all steps, holds
+the whole XML until it is closed and puts the .h5 file in the current folder.
 
-Crash safety: after frames 1, 2, 4, ..., 256, every 256th frame, from frame 2048
-on after every further eighth of the series, and on :meth:`XdmfFrameSeries.close`,
-the HDF5 file is flushed and then the XML index is rewritten (to a temporary name,
-then ``os.replace``), so a killed run leaves an index whose listed frames are
-complete (the frames after the last rewrite are not listed).  A run also calls
-:meth:`XdmfFrameSeries.flush` before each checkpoint, so every frame up to the
-checkpoint is in the file.  The file is written in the HDF5 1.8 format, which has no
-"open for writing" flag: a killed run's file opens again.  A resumed run first repairs
-the superblock as ``h5clear -s -i`` would (:func:`_repair_superblock`: the flag of a file
-of the newer format, as earlier versions wrote, and an end of file a kill inside a flush
-left short), copies its frames up to the checkpoint into a new file that replaces it
-(the killed file is only read, never edited; the topologies are made anew, not copied,
-so segments a kill left half stored are not used again), and writes the later ones again.
-HDF5 itself is not crash-proof: should a kill inside an HDF5 write leave the file
-unreadable, ``--resume`` stops with one line and leaves the file as it is.
-``filament bench frames`` measures the cost of a frame; the numbers are in
-docs/performance.md.
+Crash safety.  HDF5 rewrites a file's metadata (its group indexes) in place as frames are
+added, so a process killed inside a write can leave the file it is writing unreadable,
+flushed or not.  Hence the file being written is named ``frames/.frames-000120.h5.tmp<pid>``
+and gets its own name only after it is closed, and a closed file is never opened for
+writing again.  The series closes its file
+
+* in :meth:`XdmfFrameSeries.flush`, which a run calls before every checkpoint, so every
+  frame a checkpoint covers is in a closed file before the checkpoint exists;
+* when the index is rewritten: after frames 1, 2, 4, ..., 256, every 256th, from 2048
+  on after every further eighth (counts of the whole series: a resumed run closes its
+  files where the uninterrupted one did), and in :meth:`XdmfFrameSeries.close`.
+
+The index lists the frames of closed files only, and is written to a temporary name and
+then renamed over the old one (``os.replace``), so a reader opening it never meets a half
+index nor a file being written.  A SIGKILL at any moment thus leaves closed files, each whole (their bytes were handed to
+the OS when the close returned), at most one temporary file, whose frames no checkpoint
+covers, and the old or the new index.  A resume (``resume_at = t0``, the checkpoint's
+time) removes the temporary files unread, keeps each closed file whose frames all have
+``t <= t0`` as it is, removes the later ones, and lists the kept frames in a new index.
+A file that holds frames on both sides of ``t0`` (a resume from a time that is not a
+checkpoint's) is copied, its frames up to ``t0`` into a new file that then replaces it:
+the old one is only read.  Each file also stores, as it is closed, its own list of its
+frames with their grids of the index (the dataset ``/index``, JSON), so that a resume
+keeps a file without reading every frame's groups.  With ``fsync`` (off in runs, as for
+the .vtp frames), each file and the folder are also fsync'ed when it is closed.
+
+The single-file layout, every frame in one ``frames.h5`` next to the index, which a kill
+can damage, is still read: :func:`frame_files` gives it, and a resume copies its frames
+up to the checkpoint into ``frames/frames-000000.h5`` (first repairing its superblock as
+``h5clear -s -i`` would, :func:`_repair_superblock`) and then removes it.  ``filament bench frames`` measures the
+cost of a frame; the numbers are in docs/performance.md.
 """
 from __future__ import annotations
 
+import json
 import math
 import os
-import sys
+import re
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -53,24 +71,39 @@ import numpy as np
 
 from .vtk import _RESUME_ATOL, _RESUME_RTOL, _atomic_write_bytes, _xml_name, _xyz
 
-__all__ = ["XdmfFrameSeries", "XDMF_NAME", "H5_NAME"]
+__all__ = ["XdmfFrameSeries", "XDMF_NAME", "FRAMES_DIR", "H5_NAME", "frame_files", "stored_frames"]
 
-XDMF_NAME, H5_NAME = "frames.xdmf", "frames.h5"
-#: the HDF5 file format written: 1.8's, whose superblock has no "open for writing" flag that
-#: would keep a killed run's file from opening again
+#: the index, the folder of the frame files (relative to the run), and the one file of the
+#: single-file layout (read, and replaced by a resume)
+XDMF_NAME, FRAMES_DIR, H5_NAME = "frames.xdmf", "frames", "frames.h5"
+#: a closed frame file, named after its first frame; and one being written
+_FILE_RE = re.compile(r"^frames-(\d{6,})\.h5$")
+_TMP_RE = re.compile(r"^\.frames-\d{6,}\.h5\.tmp\d+$")
+#: the HDF5 file format written: 1.8's, which readers built on HDF5 1.8 open too
 _LIBVER = ("v108", "v108")
 _PARTS = ("skeins", "thread")  # the thread collection last: meshio's reader takes the last one
-#: the XML index is rewritten (and the HDF5 file flushed) after frames 1, 2, 4, ..., 256, then
-#: every 256 frames, and from 2048 frames on after every further eighth: a rewrite costs
-#: O(frames), so a long series stays O(frames) in all (about 9 index sizes per frame count)
+#: the index is rewritten after frames 1, 2, 4, ..., 256, then every 256 frames, and from
+#: 2048 frames on after every further eighth: a rewrite costs O(frames), so a long series
+#: stays O(frames) in all (about 9 index sizes per frame count)
 _INDEX_EVERY = 256
+#: the dataset of a closed file that holds its frames' grids of the index (JSON, UTF-8 bytes)
+_OWN_INDEX = "index"
 #: what h5py raises on a damaged file
 _H5_ERRORS = (OSError, KeyError, RuntimeError, ValueError)
 
 
+def _file_name(first: int) -> str:
+    return f"frames-{first:06d}.h5"
+
+
 def _next_index(n: int) -> int:
-    """The frame count at which the index is rewritten next, after a rewrite at ``n``."""
-    return min(2 * n, n + max(_INDEX_EVERY, n // 8)) if n > 0 else 1
+    """The smallest frame count greater than ``n`` at which the index is rewritten.  The
+    schedule depends on the count alone, not on where a series was resumed, so that a
+    resumed run's files and index are those of the uninterrupted run."""
+    s = 1
+    while s <= n:
+        s = min(2 * s, s + max(_INDEX_EVERY, s // 8))
+    return s
 
 
 _M32 = 0xFFFFFFFF
@@ -184,147 +217,316 @@ def _attribute_type(shape: tuple) -> str:
     return {3: "Vector", 9: "Tensor"}.get(shape[1], "Matrix")
 
 
+
+# --------------------------------------------------------------------------- reading
+def frame_files(run_path: str | Path) -> list[Path]:
+    """The closed frame files of a run, in the order of their frames:
+    ``frames/frames-NNNNNN.h5`` by ``NNNNNN``, or the one ``frames.h5`` of the single-file
+    layout.  Files being written (temporary names) are not among them."""
+    run = Path(run_path)
+    folder = run / FRAMES_DIR
+    numbered = []
+    if folder.is_dir():
+        for p in folder.iterdir():
+            m = _FILE_RE.match(p.name)
+            if m:
+                numbered.append((int(m.group(1)), p))
+    if not numbered and (run / H5_NAME).is_file():
+        return [run / H5_NAME]
+    return [p for _, p in sorted(numbered)]
+
+
+def _frame_order(key: str) -> tuple[int, str]:
+    """Frame keys in frame order, past 999999 (seven digits) too."""
+    return len(key), key
+
+
+def _complete_frames(h5) -> list[tuple[str, float]]:
+    """(key, t) of the frames of an open file whose thread part was written to the end."""
+    thread = h5["thread"] if "thread" in h5 else {}
+    out = []
+    for k in sorted(thread.keys(), key=_frame_order):
+        try:
+            a = thread[k].attrs
+            if a.get("complete", False):
+                out.append((k, float(a["t"])))
+        except _H5_ERRORS:
+            pass   # a frame a kill cut short (a file of the single-file layout)
+    return out
+
+
+#: (path, inode, mtime, size) -> the file's complete frames: a closed file does not
+#: change, so reading frame after frame opens only the file that holds it
+_LISTINGS: dict[tuple, list[tuple[str, float]]] = {}
+
+
+def _own_index(h5) -> list[dict] | None:
+    """The frames a closed file lists for itself (key, t and each part's grid), written
+    when it was closed; None without one."""
+    if _OWN_INDEX not in h5:
+        return None
+    return json.loads(h5[_OWN_INDEX][()].tobytes().decode())
+
+
+def _listing(h5py, path: Path) -> list[tuple[str, float]]:
+    st = path.stat()
+    key = (str(path), st.st_ino, st.st_mtime_ns, st.st_size)
+    got = _LISTINGS.get(key)
+    if got is None:
+        with h5py.File(path, "r") as h5:
+            own = _own_index(h5)
+            got = [(f["key"], float(f["t"])) for f in own] if own is not None else _complete_frames(h5)
+        if len(_LISTINGS) > 8192:
+            _LISTINGS.clear()
+        _LISTINGS[key] = got
+    return got
+
+
+def stored_frames(run_path: str | Path) -> list[tuple[Path, str, float]]:
+    """``(file, key, t)`` of every complete frame in the run's closed frame files, in
+    order: frame ``key`` is the groups ``/thread/<key>`` (and ``/skeins/<key>``) of
+    ``file``."""
+    h5py = _h5py()
+    return [(p, k, t) for p in frame_files(run_path) for k, t in _listing(h5py, p)]
+
+
+# --------------------------------------------------------------------------- writing
 class XdmfFrameSeries:
-    """The frames of one run as ``frames.xdmf`` + ``frames.h5`` (see module doc).
+    """The frames of one run as ``frames.xdmf`` + ``frames/frames-*.h5`` (see module doc).
 
     Same interface as :class:`filament.output.vtk.FrameSeries`: ``write(t, points,
-    point_data, skeins, field_data)``, ``close()``, ``times``, ``frame_count``;
-    ``resume_at=t0`` keeps the frames with ``t <= t0`` and drops later ones.
-    ``sphere_mesh`` is accepted and ignored (no sphere surfaces in this format).
+    point_data, skeins, field_data)``, ``flush()``, ``close()``, ``times``,
+    ``frame_count``; ``resume_at=t0`` keeps the frames with ``t <= t0`` and drops later
+    ones.  ``sphere_mesh`` is accepted and ignored (no sphere surfaces in this format).
     """
 
     def __init__(self, run_path: str | Path, resume_at: float | None = None, *,
                  sphere_mesh: bool = True, fsync: bool = True):
-        h5py = _h5py()
+        self._h5py = _h5py()
         self.run_path = Path(run_path)
-        self.run_path.mkdir(parents=True, exist_ok=True)
+        self.frames_path = self.run_path / FRAMES_DIR
+        self.frames_path.mkdir(parents=True, exist_ok=True)
         self.xdmf_path = self.run_path / XDMF_NAME
-        self.h5_path = self.run_path / H5_NAME
         self.fsync = fsync
         self.times: list[float] = []
-        self._fragments: dict[str, list[str]] = {p: [] for p in _PARTS}
+        self._frames: list[dict] = []   # per frame: key, t and, per part, its grid's XML
+        self._listable = 0       # frames in closed files: those the index may list
         self._closed = False
-        self._h5 = None
+        self._h5 = None          # the file being written, between _open and _close_file
+        self._tmp: Path | None = None
+        self._first = 0          # the index of its first frame (its name)
         self._topologies: set[str] = set()
-        if resume_at is not None and self.h5_path.exists():
-            self._h5 = self._kept_until(h5py, float(resume_at))
-        if self._h5 is None:
-            for p in (self.xdmf_path, self.h5_path):
-                p.unlink(missing_ok=True)
-            self._h5 = h5py.File(self.h5_path, "w", libver=_LIBVER)
-            self._h5.attrs["format"] = "filament frames (XDMF 3 index: frames.xdmf)"
+        if resume_at is None:
+            self._remove_all()
+        else:
+            self._resume(float(resume_at))
         self._write_xml()
 
-    # ---- resume -------------------------------------------------------------------
-    def _kept_until(self, h5py, t0: float):
-        """A new ``frames.h5`` holding the killed or finished run's frames with
-        ``t <= t0``, open for appending.  The killed file is only read (its superblock
-        repaired first, :func:`_repair_superblock`): its frames up to the checkpoint are
-        copied into a temporary file, which then replaces it.  Editing the killed file in
-        place (deleting the later frames) would have HDF5 rewrite the link index a kill
-        may have left half written."""
-        _repair_superblock(self.h5_path)
-        tmp = self.h5_path.with_name(self.h5_path.name + ".resume")
-        t_keep = t0 * (1 + math.copysign(_RESUME_RTOL, t0)) + _RESUME_ATOL
-        try:
-            with h5py.File(self.h5_path, "r") as src, h5py.File(tmp, "w", libver=_LIBVER) as dst:
-                for key, value in src.attrs.items():
-                    dst.attrs[key] = value
-                thread = src["thread"] if "thread" in src else {}
-                kept = []
-                for k in sorted(thread.keys()):
-                    try:
-                        a = thread[k].attrs
-                        if a.get("complete", False) and float(a["t"]) <= t_keep:
-                            kept.append((float(a["t"]), k))
-                    except _H5_ERRORS:
-                        pass   # a frame the kill cut short
-                for part in _PARTS:
-                    g = dst.require_group(part)
-                    if part not in src:
-                        continue
-                    for _, k in kept:
-                        if k in src[part]:
-                            src.copy(src[part][k], g, name=k)
-                # not /topology: the segments of each point count are made anew (below) for
-                # the frames kept, so none the kill left unfinished is used again
-        except _H5_ERRORS as exc:
-            tmp.unlink(missing_ok=True)
-            raise self._unreadable(exc) from None
-        if self.fsync:
-            with open(tmp, "rb") as fh:
-                os.fsync(fh.fileno())
-        os.replace(tmp, self.h5_path)
-        self._h5 = h5 = h5py.File(self.h5_path, "a", libver=_LIBVER)
-        self.times = [t for t, _ in kept]
-        for _, k in kept:   # (each fragment stores the topology of its point count)
-            for part in _PARTS:
-                if k in h5[part]:
-                    self._fragments[part].append(self._fragment_from(h5, part, k))
-        return h5
+    # ---- files ------------------------------------------------------------------------
+    def _ours(self, name: str) -> bool:
+        return bool(_FILE_RE.match(name) or _TMP_RE.match(name))
 
-    def _unreadable(self, exc: Exception):
-        """The refusal (exit 2) of a resume whose ``frames.h5`` cannot be read: the file
-        is left as it is, with the frames before the checkpoint."""
+    def _remove_all(self) -> None:
+        """A new series: the frame files of an earlier one go (nothing else in frames/)."""
+        for p in self.frames_path.iterdir():
+            if self._ours(p.name):
+                p.unlink(missing_ok=True)
+        (self.run_path / H5_NAME).unlink(missing_ok=True)
+
+    def _rel(self, first: int) -> str:
+        """How the index names the file whose first frame is ``first``."""
+        return f"{FRAMES_DIR}/{_file_name(first)}"
+
+    def _open(self) -> None:
+        self._first = len(self.times)
+        self._tmp = self.frames_path / f".{_file_name(self._first)}.tmp{os.getpid()}"
+        self._h5 = self._h5py.File(self._tmp, "w", libver=_LIBVER)
+        self._h5.attrs["format"] = "filament frames (XDMF 3 index: frames.xdmf)"
+        self._topologies = set()
+
+    def _fsync_path(self, path: Path) -> None:
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+    def _close_file(self) -> None:
+        """Close the file being written and give it its name: from then on it is only read."""
+        if self._h5 is None:
+            return
+        # the file's own list of its frames and their grids: a resume that keeps the file
+        # takes them from here instead of reading every frame's groups
+        own = json.dumps(self._frames[self._first:]).encode()
+        self._h5.create_dataset(_OWN_INDEX, data=np.frombuffer(own, np.uint8), compression="gzip")
+        self._h5.close()
+        self._h5 = None
+        if self.fsync:
+            self._fsync_path(self._tmp)
+        os.replace(self._tmp, self.frames_path / _file_name(self._first))
+        if self.fsync:
+            self._fsync_path(self.frames_path)
+        self._tmp = None
+        self._listable = len(self.times)
+
+    # ---- resume -------------------------------------------------------------------
+    def _resume(self, t0: float) -> None:
+        """Keep the frames with ``t <= t0``: the closed files that hold only such frames as
+        they are; a file that also holds later ones copied (those frames) into a new file
+        that replaces it; the later files, and every file a kill left unclosed, removed."""
+        h5py = self._h5py
+        t_keep = t0 * (1 + math.copysign(_RESUME_RTOL, t0)) + _RESUME_ATOL
+        for p in self.frames_path.iterdir():
+            if _TMP_RE.match(p.name):    # being written when the run stopped: no checkpoint covers it
+                p.unlink(missing_ok=True)
+        for p in self.run_path.glob(f".{XDMF_NAME}.tmp*"):   # an index a kill cut short
+            p.unlink(missing_ok=True)
+        legacy = self.run_path / H5_NAME
+        closed = frame_files(self.run_path) if not legacy.is_file() else []
+        if legacy.is_file():
+            # frame files next to the single file are those of a copy of it a kill cut
+            # short (the copy comes before the file is removed): the file is still whole
+            for p in self.frames_path.iterdir():
+                if _FILE_RE.match(p.name):
+                    p.unlink(missing_ok=True)
+            _repair_superblock(legacy)
+            closed = [legacy]
+        cut = False      # a frame after t0 was met: every later file goes
+        for path in closed:
+            if cut:
+                path.unlink(missing_ok=True)
+                continue
+            try:
+                with h5py.File(path, "r") as src:
+                    cut = self._take(src, path, t_keep, as_is=path != legacy)
+            except _H5_ERRORS as exc:
+                self._close_file_unfinished()
+                raise self._unreadable(path, exc) from None
+        legacy.unlink(missing_ok=True)
+        self._listable = len(self.times)
+
+    def _take(self, src, path: Path, t_keep: float, as_is: bool) -> bool:
+        """Take the frames of ``src`` up to ``t_keep``; True if it also held later (or
+        unfinished) ones, which were left out."""
+        own = _own_index(src) if as_is else None
+        keys = sorted(src["thread"].keys(), key=_frame_order) if "thread" in src else []
+        if own is not None and [f["key"] for f in own] != keys:
+            own = None     # not this file's own list: its groups say what it holds
+        frames = [(f["key"], float(f["t"])) for f in own] if own is not None else _complete_frames(src)
+        kept = [(k, t) for k, t in frames if t <= t_keep]
+        first = len(self.times)
+        whole = (as_is and len(kept) == len(keys) > 0 and path.name == _file_name(first)
+                 and [k for k, _ in kept] == [f"{first + i:06d}" for i in range(len(kept))])
+        fragments = None
+        if whole:   # every frame stays: the file is kept as it is, only read
+            fragments = own
+            if fragments is None:
+                try:
+                    fragments = [dict({part: self._fragment_from(src, part, k, self._rel(first), own=False)
+                                       for part in _PARTS if k in src.get(part, {})}, key=k, t=t)
+                                 for k, t in kept]
+                except KeyError:
+                    fragments = None    # a topology missing: the copy below makes it anew
+        if fragments is not None:
+            self._frames.extend(fragments)
+            self.times.extend(t for _, t in kept)
+            return False
+        if kept:    # the frames up to t_keep into a new file, renumbered from `first`
+            self._open()
+            for i, (k, t) in enumerate(kept):
+                key = f"{first + i:06d}"
+                frame = {"key": key, "t": t}
+                for part in _PARTS:
+                    if part in src and k in src[part]:
+                        src.copy(src[part][k], self._h5.require_group(part), name=key)
+                        frame[part] = self._fragment_from(self._h5, part, key, self._rel(first), own=True)
+                self._frames.append(frame)
+                self.times.append(t)
+            # not /topology: the segments of each point count are made anew (above), so
+            # none a kill left unfinished in a file of the single-file layout is used again
+        self._close_file()      # (this replaces `path` when it has the new file's name)
+        if path.name != _file_name(first) or not kept:
+            path.unlink(missing_ok=True)    # only now: until the copy is closed, `path` holds its frames
+        return True
+
+    def _close_file_unfinished(self) -> None:
+        """Drop the file being written (a resume that stops)."""
+        if self._h5 is not None:
+            self._h5.close()
+            self._h5 = None
+            self._tmp.unlink(missing_ok=True)
+
+    def _unreadable(self, path: Path, exc: Exception):
+        """The refusal (exit 2) of a resume whose frame file cannot be read: the file is
+        left as it is."""
         from ..errors import SceneError
 
-        return SceneError("--resume", f"cannot read {str(self.h5_path)!r} ({exc}), which holds the "
-                                      "frames before the checkpoint; move it away to resume with a "
-                                      "new frame series, or start again with --force")
+        return SceneError("--resume", f"cannot read {str(path)!r} ({exc}), which holds frames up to "
+                                      "the checkpoint; move it (and the frame files after it) away to "
+                                      "resume with a new frame series from there, or start again "
+                                      "with --force")
 
     # ---- writing --------------------------------------------------------------------
     @property
     def frames_dir(self) -> Path:
-        """Where the frames go (the HDF5 file), for messages about a failed write."""
-        return self.h5_path
+        """Where the frames go (the folder of the HDF5 files), for messages about a failed
+        write."""
+        return self.frames_path
 
     @property
     def frame_count(self) -> int:
         return len(self.times)
 
-    def _topology(self, kind: str, n: int) -> str:
+    def _topology(self, h5, kind: str, n: int, own: bool) -> str:
+        """The path of the segments (``kind`` "line") or vertices of ``n`` points in
+        ``h5``; made there if ``own`` (the file being written) and not there yet."""
         path = f"/topology/{kind}_{n}"
-        if path not in self._topologies:
-            if path not in self._h5:
-                conn = (np.column_stack([np.arange(n - 1), np.arange(1, n)]) if kind == "line"
-                        else np.arange(n).reshape(-1, 1)).astype(np.int64)
-                self._h5.create_dataset(path, data=conn)
-            self._topologies.add(path)
+        if own:
+            if path not in self._topologies:
+                if path not in h5:
+                    conn = (np.column_stack([np.arange(n - 1), np.arange(1, n)]) if kind == "line"
+                            else np.arange(n).reshape(-1, 1)).astype(np.int64)
+                    h5.create_dataset(path, data=conn)
+                self._topologies.add(path)
+        elif path not in h5:
+            raise KeyError(path)
         return path
 
-    def _fragment(self, part: str, t: float, arrays: dict[str, tuple], fields: Mapping[str, float],
-                  n: int, key: str) -> str:
-        """The XML of one frame of one part; ``arrays`` name -> (shape, dtype) as stored."""
-        h5 = f"/{part}/{key}/"
+    def _fragment(self, h5, part: str, t: float, arrays: dict[str, tuple], fields: Mapping[str, float],
+                  n: int, key: str, file: str, own: bool = True) -> str:
+        """The XML of one frame of one part, stored in ``h5`` (named ``file`` in the
+        index); ``arrays`` name -> (shape, dtype) as stored."""
+        base = f"/{part}/{key}/"
         rows = [f'<Grid Name="{part}" GridType="Uniform">', f'<Time Value="{t!r}"/>']
         rows += [f'<Information Name="{_xml_name(k)}" Value="{float(v)!r}"/>' for k, v in fields.items()]
         if part == "thread" and n >= 2:
-            topo = self._topology("line", n)
+            topo = self._topology(h5, "line", n, own)
             rows.append(f'<Topology TopologyType="Polyline" NumberOfElements="{n - 1}" NodesPerElement="2">'
-                        + _data_item(H5_NAME, topo, (n - 1, 2), np.dtype(np.int64)) + "</Topology>")
+                        + _data_item(file, topo, (n - 1, 2), np.dtype(np.int64)) + "</Topology>")
         else:
-            topo = self._topology("vertex", n)
+            topo = self._topology(h5, "vertex", n, own)
             rows.append(f'<Topology TopologyType="Polyvertex" NumberOfElements="{n}" NodesPerElement="1">'
-                        + _data_item(H5_NAME, topo, (n, 1), np.dtype(np.int64)) + "</Topology>")
+                        + _data_item(file, topo, (n, 1), np.dtype(np.int64)) + "</Topology>")
         shape, dtype = arrays["points"]
-        rows.append('<Geometry GeometryType="XYZ">' + _data_item(H5_NAME, h5 + "points", shape, dtype)
+        rows.append('<Geometry GeometryType="XYZ">' + _data_item(file, base + "points", shape, dtype)
                     + "</Geometry>")
         for name, (shape, dtype) in arrays.items():
             if name != "points":
                 rows.append(f'<Attribute Name="{_xml_name(name)}" AttributeType="{_attribute_type(shape)}" '
-                            f'Center="Node">' + _data_item(H5_NAME, h5 + name, shape, dtype) + "</Attribute>")
+                            f'Center="Node">' + _data_item(file, base + name, shape, dtype) + "</Attribute>")
         rows.append("</Grid>")
         return "\n".join(rows)
 
-    def _fragment_from(self, h5, part: str, key: str) -> str:
+    def _fragment_from(self, h5, part: str, key: str, file: str, own: bool) -> str:
         g = h5[part][key]
         arrays = {name: (ds.shape, ds.dtype) for name, ds in g.items()}
         fields = dict(zip(_strings(g.attrs.get("field_names", [])), g.attrs.get("field_values", [])))
-        return self._fragment(part, float(g.attrs["t"]), arrays, fields, g["points"].shape[0], key)
+        return self._fragment(h5, part, float(g.attrs["t"]), arrays, fields, g["points"].shape[0], key,
+                              file, own)
 
     def _store(self, part: str, key: str, t: float, points: np.ndarray,
                point_data: Mapping[str, np.ndarray], fields: Mapping[str, float]) -> str:
-        """Write one part of a frame into the HDF5 file; returns its XML fragment."""
+        """Write one part of a frame into the file being written; returns its XML fragment."""
         # in creation order: the index a resumed run rebuilds lists the arrays as they came
         g = self._h5.require_group(part).create_group(key, track_order=True)
         arrays = {}
@@ -340,7 +542,7 @@ class XdmfFrameSeries:
         g.attrs["t"] = t
         g.attrs["field_names"] = list(fields)
         g.attrs["field_values"] = np.array([float(v) for v in fields.values()])
-        return self._fragment(part, t, arrays, fields, n, key)
+        return self._fragment(self._h5, part, t, arrays, fields, n, key, self._rel(self._first))
 
     def write(self, t: float, points, point_data: Mapping[str, np.ndarray],
               skeins: Sequence[Mapping] = (), field_data: Mapping[str, float] | None = None) -> Path:
@@ -356,57 +558,54 @@ class XdmfFrameSeries:
         fields.update({k: float(v) for k, v in (field_data or {}).items()})
         pts = _xyz(np.asarray(points, np.float64)) if np.ndim(points) == 2 and np.shape(points)[1] == 2 \
             else np.asarray(points, np.float64)
+        if self._h5 is None:
+            self._open()
+        frame = {"key": key, "t": t}
         m = len(skeins)
         if m:
             radius = np.array([float(s["radius"]) for s in skeins])
             sk_fields = dict(fields)
             for j, s in enumerate(skeins):
                 sk_fields[f"{s.get('name', j)}_R"] = radius[j]
-            frag = self._store("skeins", key, t, _xyz([s["center"] for s in skeins]),
-                               {"radius": radius, "diameter": 2 * radius,
-                                "velocity": _xyz([s.get("velocity", (0.0, 0.0, 0.0)) for s in skeins]),
-                                "skein_id": np.arange(m, dtype=np.int64)}, sk_fields)
+            frame["skeins"] = self._store("skeins", key, t, _xyz([s["center"] for s in skeins]),
+                                          {"radius": radius, "diameter": 2 * radius,
+                                           "velocity": _xyz([s.get("velocity", (0.0, 0.0, 0.0)) for s in skeins]),
+                                           "skein_id": np.arange(m, dtype=np.int64)}, sk_fields)
             self._h5["skeins"][key].attrs["skein_names"] = [str(s.get("name", j)) for j, s in enumerate(skeins)]
-            self._fragments["skeins"].append(frag)
-        frag = self._store("thread", key, t, pts, point_data or {}, fields)
+        frame["thread"] = self._store("thread", key, t, pts, point_data or {}, fields)
         self._h5["thread"][key].attrs["complete"] = True  # written last: the frame is whole
-        self._fragments["thread"].append(frag)
+        self._frames.append(frame)
         self.times.append(t)
         if len(self.times) >= self._index_at:
+            self._close_file()      # the index lists closed files only
             self._write_xml()
         return self.xdmf_path
 
     def _write_xml(self) -> None:
         self._index_at = _next_index(len(self.times))
         body = []
+        listed = self._frames[:self._listable]
         for part in _PARTS:
             body.append(f'<Grid Name="{part}" GridType="Collection" CollectionType="Temporal">')
-            body.extend(self._fragments[part])
+            body.extend(f[part] for f in listed if part in f)
             body.append("</Grid>")
         text = ('<?xml version="1.0"?>\n<Xdmf Version="3.0">\n<Domain>\n' + "\n".join(body)
                 + "\n</Domain>\n</Xdmf>\n")
-        if self._h5 is not None:  # the frames the index lists are in the file first
-            self._h5.flush()
-            if self.fsync:
-                with open(self.h5_path, "rb") as fh:
-                    os.fsync(fh.fileno())
         _atomic_write_bytes(self.xdmf_path, [text.encode()], fsync=self.fsync)
 
     def flush(self) -> None:
-        """Hand every frame written so far to the OS (``fsync``: to the disk), so that a
-        process killed later leaves them in the file; the index is not rewritten (a
-        resumed run rebuilds it from the file)."""
-        self._h5.flush()
-        if self.fsync:
-            with open(self.h5_path, "rb") as fh:
-                os.fsync(fh.fileno())
+        """Close the file being written (a run calls this before each checkpoint): its
+        frames are then in a file that is only read from then on, so no later kill can
+        damage them; the next frame begins a new file.  The index is not rewritten (a
+        resumed run rebuilds it from the files)."""
+        self._close_file()
 
     def close(self) -> None:
-        """Write the final XML index and close the HDF5 file."""
+        """Close the file being written and write the final XML index."""
         if self._closed:
             return
+        self._close_file()
         self._write_xml()
-        self._h5.close()
         self._closed = True
 
     def __enter__(self):
