@@ -544,12 +544,19 @@ class Filament:
                                 f"t = {t:.6g} s, forced by {what}; lower dt_min or loosen rtol; "
                                 "last good state kept")
             else:
-                self.message = (f"the error tolerance numerics.rtol = {self.par[KL.P_RTOL]:g} needs a "
+                rtol = float(self.par[KL.P_RTOL])
+                grid = ("" if self.scene.numerics.refine else
+                        "; with numerics.refine = false a thread folded at the node spacing does "
+                        "this too, and more numerics.nodes carry it")
+                self.message = (f"the error tolerance numerics.rtol = {rtol:g} needs a "
                                 f"step below {self.par[KL.P_DTMIN]:.3g} s ({DT_FLOOR:g} of run.t_end, "
                                 f"the floor without numerics.dt_min) at t = {t:.6g} s, forced by "
-                                f"{what}: the motion there is faster than the grid resolves (e.g. a "
-                                "thread folded at the node spacing); more numerics.nodes or a looser "
-                                "rtol may carry it; last good state kept")
+                                f"{what}: the step's error estimate stays above the tolerance however "
+                                f"short the step (the tolerance per step, {KC.local_tolerance(rtol):.2g} "
+                                f"of the length, against segments kept to "
+                                f"{float(diag[KL.D_LENERR]):.2g} of theirs by the last step); a looser "
+                                f"rtol carries it (e.g. numerics.rtol = {10.0 * rtol:g}){grid}; "
+                                "last good state kept")
         elif diag[KL.D_BADQTY] == KL.BAD_INTERACTION:
             self.status = "blowup"
             self.message = (f"the threads' flows on each other did not settle within the step at "

@@ -17,6 +17,7 @@ from scipy.optimize import brentq
 from filament.reduced import free_skein_thread, unravel_times
 from filament.reduced.model import reduced_case, trajectory
 from filament.reduced.tilted import tilted_case, tilted_times, tilted_trajectory
+from filament.engine import Filament
 from filament.scene import SceneError, load_scene, with_settings
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -258,3 +259,40 @@ def test_history_reaches_t_end_when_the_run_does_not_deplete(tmp_path, settings)
     if "head.peel.exponent" in settings:
         aligned = run_scene(with_settings(scene, {"thread.angle": 0.0}), tmp_path / "a")
         assert s["L_final"] == pytest.approx(aligned["L_final"], rel=1e-9)
+
+
+@pytest.mark.parametrize("rtol", [1e-6, 1e-7])
+def test_tight_tolerance_reaches_depletion_within_ten_rtol(rtol):
+    """Tilted case C at 45 deg under error control reaches depletion, with t50 and t_dep
+    within 10 rtol of the exact tilted reduction (tolerance: 10 rtol, the delivered error
+    asked of error control over a whole run).
+
+    Near depletion the tilted thread keeps peeling at a finite speed, so the stored thread
+    falls linearly, where its variable q = l^(1/p) has a singular slope: judged by q
+    alone, the steps shrink to the floor before depletion (at rtol = 1e-6, a stop at
+    t = 1.77082 s); the error norm takes the stored thread as resolved when l or q
+    follows its predictor.  Measured (``filament bench tolerance``): 0.35 rtol and
+    0.31 rtol at 1e-6, 0.43 rtol and 0.28 rtol at 1e-7."""
+    scene = with_settings(load_scene(SCENE), {"numerics.rtol": rtol, "output.every": 0.0})
+    f = Filament(scene)
+    assert f.advance_to(scene.run.t_end) == "depleted", f.message
+    ref = tilted_times(reduced_case(scene).case)
+    assert abs(f.t50 / ref.t50 - 1.0) <= 10 * rtol
+    assert abs(f.t_dep / ref.t_dep - 1.0) <= 10 * rtol
+
+
+def test_too_tight_a_tolerance_stops_with_advice_that_carries_it():
+    """At rtol = 1e-8 the 45-degree case C stops before depletion (t = 1.7534 s), the
+    error estimate of the node positions staying above a tolerance per step of 1.5e-11
+    of the length, however short the step (64 nodes stop at the same time: the grid is
+    not the cause).  The stop names a looser rtol; following it, the run depletes."""
+    import re
+
+    scene = with_settings(load_scene(SCENE), {"numerics.rtol": 1e-8, "output.every": 0.0})
+    f = Filament(scene)
+    assert f.advance_to(scene.run.t_end) == "blowup"
+    assert "forced by the node positions" in f.message and "more numerics.nodes" not in f.message
+    advised = float(re.search(r"numerics\.rtol = ([0-9.e+-]+)\)", f.message).group(1))
+    assert advised == pytest.approx(1e-7)
+    g = Filament(with_settings(scene, {"numerics.rtol": advised}))
+    assert g.advance_to(scene.run.t_end) == "depleted", g.message

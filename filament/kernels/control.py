@@ -9,9 +9,11 @@ tolerance of :func:`local_tolerance`, it is measured on
 
 * the node positions, scaled by ``atol + tol L`` (L the thread length);
 * the stored thread of every skein, ``l`` against ``atol + tol L`` (what the released
-  length, t50 and t_dep are read from) and its smooth variable ``q = l^(1/p)``
+  length, t50 and t_dep are read from) and its variable ``q = l^(1/p)``
   (:func:`filament.kernels.skein.depletion_power`), which falls linearly in time
-  through a depletion, against ``tol q_stored``.
+  through a depletion whose peel speed collapses with the sphere, against
+  ``tol q_stored``; the smaller of the two counts (a thread that keeps peeling at a
+  finite speed to the end empties linearly in ``l``, where ``q`` has a singular slope).
 
 A step with error norm ``err <= 1`` is accepted and the next step is
 ``dt * 0.9 err^(-0.7/3) err_prev^(0.4/3)`` (a PI controller, Gustafsson 1991), the
@@ -96,7 +98,12 @@ def error_norm(model, st, wk, length):
         # whole stored length while only a little is out)
         lp = w0 * st.lrempp[e] + w1 * st.lremp[e] + w2 * st.lrem[e]
         el = MILNE * abs(lnew - lp) / scale
-        eq = max(eq, el)
+        # the stored thread is resolved when either variable follows its predictor:
+        # near a depletion l is smooth when the peel speed stays finite (l ~ tau, where
+        # q = l^(1/p) has a singular slope) and q is when it collapses with the sphere
+        # (l ~ tau^p, p < 3, where l has a singular third derivative); an error in q of
+        # eq tol q_stored is one of p q^(p-1) times that in l, smaller as q -> 0
+        eq = min(eq, el)
         if eq > err:
             err = eq
             limit = LIMIT_STORED

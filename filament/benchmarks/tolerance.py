@@ -1,0 +1,85 @@
+"""``filament bench tolerance``: the tolerance asked for against the error delivered,
+through to depletion, on tilted case C.
+
+``scenarios/curved/free_skein_extension_angle.toml`` (a free skein and a free thread in
+planar extension, E = 5e-18, 32 nodes) with the thread at 30, 45 and 70 degrees to the
+stretching axis, at ``numerics.rtol`` = 1e-3 .. 1e-8: t50 and t_dep against the exact
+tilted reduced model (``model = "reduced"``, ``filament/reduced/tilted.py``), their
+relative errors in units of rtol, the steps, rejected steps and CPU time of the
+stepping.  A run that stops before depleting is a row with its status and message.
+Prints markdown.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import tempfile
+import time
+from pathlib import Path
+
+from ..bundled import bundled_root
+from ..engine import Filament
+from ..runner import run_scene
+from ..scene import load_scene, with_settings
+
+ROOT = bundled_root()
+SCENE = "scenarios/curved/free_skein_extension_angle.toml"
+ANGLES_DEG = (30.0, 45.0, 70.0)
+RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
+
+
+def reference(angle_deg: float) -> tuple[float, float]:
+    """t50 and t_dep of the tilted reduced model at ``angle_deg``."""
+    scene = with_settings(load_scene(ROOT / SCENE), {"model": "reduced",
+                                                      "thread.angle": math.radians(angle_deg)})
+    with tempfile.TemporaryDirectory() as tmp:
+        r = run_scene(scene, Path(tmp) / "reduced", force=True, quiet=True)
+    return float(r["t50"]), float(r["t_dep"])
+
+
+def full_row(angle_deg: float, rtol: float) -> dict:
+    scene = with_settings(load_scene(ROOT / SCENE), {"thread.angle": math.radians(angle_deg),
+                                                      "numerics.rtol": rtol, "output.every": 0.0})
+    f = Filament(scene)
+    f.warm_up()
+    t0 = time.process_time()
+    status = f.advance_to(scene.run.t_end)
+    cpu = time.process_time() - t0
+    return dict(status=status, t50=f.t50, t_dep=f.t_dep, steps=f.steps,
+                rejected=int(f.state.sc[7]), cpu=cpu, message=f.message, t=f.t)
+
+
+def _cell(value, ref, rtol):
+    if value is None or not math.isfinite(value):
+        return "-", "-"
+    e = value / ref - 1.0
+    return f"{e:+.2e}", f"{abs(e) / rtol:.2f}"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="filament bench tolerance", description=__doc__.split("\n\n")[0])
+    p.add_argument("--angles-deg", default=",".join(f"{a:g}" for a in ANGLES_DEG))
+    p.add_argument("--rtols", default=",".join(f"{r:g}" for r in RTOLS))
+    a = p.parse_args(argv)
+    angles = [float(x) for x in a.angles_deg.split(",")]
+    rtols = [float(x) for x in a.rtols.split(",")]
+    print(f"**Tilted case C to depletion** ({SCENE}, 32 nodes; errors against the tilted "
+          "reduced model, and in units of rtol)")
+    print()
+    print("| angle (deg) | rtol | status | t50 error | / rtol | t_dep error | / rtol | steps | rejected | CPU (s) |")
+    print("|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|")
+    for angle in angles:
+        t50_ref, tdep_ref = reference(angle)
+        for rtol in rtols:
+            r = full_row(angle, rtol)
+            e50, u50 = _cell(r["t50"], t50_ref, rtol)
+            edep, udep = _cell(r["t_dep"], tdep_ref, rtol)
+            status = r["status"] if r["status"] != "blowup" else f"stopped at t = {r['t']:.6f} s"
+            print(f"| {angle:g} | {rtol:g} | {status} | {e50} | {u50} | {edep} | {udep} | "
+                  f"{r['steps']} | {r['rejected']} | {r['cpu']:.2f} |", flush=True)
+    print()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
