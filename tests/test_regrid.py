@@ -171,9 +171,9 @@ def test_regrids_add_no_time_error():
     that the runs differ only in dt; its end positions at t = 0.05 s over dt = 1e-3 ..
     2.5e-4 against dt / 8, and the same without the redraws.  The redraw carries the BDF
     history at sixth order in space, so the time errors with and without redraws agree
-    (measured within 7 %; asserted within 25 %) and fall with dt at the scheme's own
-    rate (measured 1.47 and 1.94 with redraws, 1.50 and 2.08 without: the first stiff
-    steps' start-up error, docs/resolution.md)."""
+    (measured within 10 %; asserted within 25 %) and fall with dt at the scheme's own
+    rate (measured down to dt = 1.25e-4: 1.65, 2.04, 0.97 with redraws, 1.68, 2.05, 1.14
+    without, the stiff curved thread's pre-asymptotic range, docs/resolution.md)."""
     data = _arc_data(max_turn=3.0, refine=False)
     data["thread"]["head_at"] = [0.0, 0.0, 0.0]
     data["flow"]["axis"] = 0.0   # along the chord: the thread is pulled and peels

@@ -136,7 +136,7 @@ column), and falls in proportion to rtol: the local tolerance per step is
 run (with `rtol/30` alone, C and D at 1e-6 measured 10.4 and 26 rtol). The last line compares
 the steps of case A's t_dep with the cheapest fixed dt (halving from 1e-4 s) that reaches the
 same error. Tighter tolerances, through depletion on tilted case C at 30, 45 and 70 degrees
-down to rtol = 1e-8: docs/stability.md, "Tight tolerances through depletion"
+down to rtol = 1e-8 (where it stops): docs/stability.md, "Tight tolerances through depletion"
 (`filament bench tolerance`).
 
 ![error against CPU time, error-controlled steps](figures/accuracy_adaptive.png)

@@ -12,8 +12,10 @@ tolerance of :func:`local_tolerance`, it is measured on
   length, t50 and t_dep are read from) and its variable ``q = l^(1/p)``
   (:func:`filament.kernels.skein.depletion_power`), which falls linearly in time
   through a depletion whose peel speed collapses with the sphere, against
-  ``tol q_stored``; the smaller of the two counts (a thread that keeps peeling at a
-  finite speed to the end empties linearly in ``l``, where ``q`` has a singular slope).
+  ``tol q_stored``: the larger of the two, or ``l``'s alone where the release speed is
+  the steadier of the two rates over the step (a thread that keeps peeling at a finite
+  speed to the end empties linearly in ``l``, where ``q`` has a singular slope), and
+  neither once what is left empties within the step's time tolerance.
 
 A step with error norm ``err <= 1`` is accepted and the next step is
 ``dt * 0.9 err^(-0.7/3) err_prev^(0.4/3)`` (a PI controller, Gustafsson 1991), the
@@ -34,7 +36,7 @@ from .layout import (P_ATOL, P_DT, P_DTMAX, P_DTMIN, P_M, P_NONLOCAL, P_RTOL, P_
                      S_DTNEXT, S_DTPREV, S_DTPREV2, S_ERRPREV, S_LIMIT, S_REJECTED, S_STEPS,
                      S_T, ST_BLOWUP, ST_DEPLETED, ST_OK, ST_REGRID)
 from .skein import depletion_power, is_skein
-from .layout import E_HNEW, E_LNEXT
+from .layout import E_HNEW, E_LNEXT, E_V
 from .nonlocal_flow import step_ratio_limit
 from .step import commit_step, regrid_wanted, solve_step
 
@@ -98,16 +100,43 @@ def error_norm(model, st, wk, length):
         # whole stored length while only a little is out)
         lp = w0 * st.lrempp[e] + w1 * st.lremp[e] + w2 * st.lrem[e]
         el = MILNE * abs(lnew - lp) / scale
-        # the stored thread is resolved when either variable follows its predictor:
-        # near a depletion l is smooth when the peel speed stays finite (l ~ tau, where
-        # q = l^(1/p) has a singular slope) and q is when it collapses with the sphere
-        # (l ~ tau^p, p < 3, where l has a singular third derivative); an error in q of
-        # eq tol q_stored is one of p q^(p-1) times that in l, smaller as q -> 0
-        eq = min(eq, el)
+        eq = max(eq, el)
+        # the stored thread is judged in the variable whose rate is the steadier over the
+        # step: near a depletion q, whose rate V q^(1-p) / p stays finite where the peel
+        # speed collapses with the sphere (l ~ tau^p), and l itself where the thread keeps
+        # peeling at a finite speed to the end (l ~ tau, where q has a singular slope);
+        # away from one, the two rates change alike and l, the stricter, counts
+        if steadier_in_length(st.V[e], es[E_V + e], q, lambda_q(st.lrem[e], p), p):
+            eq = el
+        if within_tolerance_of_depletion(lnew, es[E_V + e], p, rtol * st.sc[S_T]):
+            # what is left empties within the time the step may be off: it is released
+            # by the depletion step (kernels/skein.py), whatever its variables do
+            eq = 0.0
         if eq > err:
             err = eq
             limit = LIMIT_STORED
     return err, limit
+
+
+@njit(cache=True, error_model="numpy")
+def within_tolerance_of_depletion(l, v, p, time_tol):
+    """Whether the stored thread ``l``, released at ``v``, empties within ``time_tol``:
+    ``p l / v`` bounds the time left both where the peel speed stays finite (``l / v``)
+    and where it collapses as ``l^(1 - 1/p)`` (``p l / v``)."""
+    return l > 0.0 and v > 0.0 and p * l <= v * time_tol
+
+
+@njit(cache=True, error_model="numpy")
+def steadier_in_length(v_now, v_new, q_new, q_now, p):
+    """Whether the stored thread's rate of release, ``V``, changed less over the step
+    (relatively) than the rate of its variable ``q``, ``V q^(1-p) / p``."""
+    if q_new <= 0.0 or q_now <= 0.0:
+        return False
+    r_now = v_now * q_now ** (1.0 - p)
+    r_new = v_new * q_new ** (1.0 - p)
+    dv = abs(v_new - v_now) / max(abs(v_new), abs(v_now), 1e-300)
+    dr = abs(r_new - r_now) / max(abs(r_new), abs(r_now), 1e-300)
+    return dv < dr
 
 
 @njit(cache=True, error_model="numpy")
