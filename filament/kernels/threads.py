@@ -127,7 +127,8 @@ def _any_running(running):
 def advance_adaptive_threads(t_stop, max_steps, models, states, works, running, clock, status,
                              interacting):
     """Accepted steps, one dt for all running threads, until ``t >= t_stop`` (the last
-    one may pass it), ``max_steps`` steps, a depletion or a failure.
+    one may pass it, but lands on ``run.t_end``), ``max_steps`` steps, a depletion or a
+    failure.
 
     The controller is that of :func:`filament.kernels.control.advance_adaptive` on the
     largest error norm of the threads; ``status[k]`` holds each thread's status of the
