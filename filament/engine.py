@@ -860,6 +860,10 @@ def _simulate(fil: "Filament", scene: Scene, run_dir, progress) -> dict:
         resume_t = fil.t
         wall_before = float(meta.get("wall_time_s", 0.0))
         events = list(meta.get("events", []))
+        if frame_steps and scene.output.format == "vtp":
+            from .output.vtk import check_listed_frames
+
+            check_listed_frames(run_dir.path, resume_t)   # refused before history.csv is cut back
     history = HistoryWriter(run_dir.path / "history.csv", history_columns(fil), resume_at=resume_t)
     frames = None
     if frame_steps:

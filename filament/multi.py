@@ -365,6 +365,10 @@ def _simulate(ts: ThreadSet, scene: Scene, run_dir, progress) -> dict:
         resume_t = ts.t
         wall_before = float(meta.get("wall_time_s", 0.0))
         events = list(meta.get("events", []))
+        if scene.output.frames and scene.output.every > 0:
+            from .output.vtk import check_listed_frames
+
+            check_listed_frames(run_dir.path, resume_t)   # refused before history.csv is cut back
     history = HistoryWriter(run_dir.path / "history.csv", ["thread"] + history_columns(ts.threads[0]),
                             resume_at=resume_t)
     frames = None

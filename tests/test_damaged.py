@@ -19,6 +19,7 @@ from filament.cli import main
 REPO = Path(__file__).resolve().parents[1]
 PINNED = REPO / "scenarios" / "paper" / "pinned_skein.toml"
 ENSEMBLE = REPO / "scenarios" / "ensemble" / "free_skein_force_ratio.toml"
+COMB = REPO / "scenarios" / "multi" / "skein_comb.toml"
 SMALL = ["--model", "filament", "--set", "numerics.nodes=16", "--set", "numerics.dt=5e-4",
          "--set", "output.every=5e-3", "--set", "numerics.checkpoint_every=0.02", "--quiet"]
 
@@ -98,6 +99,66 @@ def test_a_damaged_frames_pvd_is_rebuilt_from_the_frames(reference, tmp_path, ca
     code, _, err = run(capsys, "run", PINNED, *SMALL, "--out", d, "--resume")
     assert code == 0 and one_line(err) and "damaged" in err, err
     assert read_pvd(d / "frames.pvd") == read_pvd(reference / "frames.pvd")
+
+
+def _snapshot(d: Path) -> dict:
+    return {str(p.relative_to(d)): p.read_bytes() for p in sorted(d.rglob("*"))
+            if p.is_file() and p.name != "run.lock"}
+
+
+def test_a_deleted_history_is_refused_and_nothing_changes(reference, tmp_path, capsys):
+    d = _unfinished(reference, tmp_path / "d")
+    (d / "history.csv").unlink()
+    before = _snapshot(d)
+    code, _, err = run(capsys, "run", PINNED, *SMALL, "--out", d, "--resume")
+    assert code == 2 and one_line(err) and "history.csv" in err and "--force" in err, err
+    assert _snapshot(d) == before and not (d / "history.csv").exists()
+
+
+def test_deleted_frame_files_are_refused_and_nothing_changes(reference, tmp_path, capsys):
+    from filament.output.vtk import read_pvd
+
+    d = _unfinished(reference, tmp_path / "d")
+    (d / "frames" / "thread_000005.vtp").unlink()
+    (d / "frames" / "skeins_000007.vtp").unlink()
+    before = _snapshot(d)
+    code, _, err = run(capsys, "run", PINNED, *SMALL, "--out", d, "--resume")
+    assert code == 2 and one_line(err), err
+    assert "thread_000005.vtp" in err and "frames.pvd" in err and "--force" in err, err
+    assert _snapshot(d) == before
+
+
+@pytest.mark.parametrize("lost", ["vtm", "thread"])
+def test_deleted_frame_files_of_several_threads_are_refused(tmp_path, capsys, lost):
+    argv = ["--set", "numerics.nodes=16", "--set", "run.t_end=0.02", "--set", "output.every=2e-3",
+            "--set", "numerics.checkpoint_every=5e-3", "--quiet"]
+    ref = tmp_path / "ref"
+    code, _, err = run(capsys, "run", COMB, "--out", ref, *argv)
+    assert code == 0, err
+    d = _unfinished(ref, tmp_path / "d")
+    gone = d / "frames" / "frame_000001.vtm" if lost == "vtm" else \
+        sorted((d / "frames").glob("*/thread_000001.vtp"))[0]
+    gone.unlink()
+    before = _snapshot(d)
+    code, _, err = run(capsys, "run", COMB, "--out", d, "--resume", *argv)
+    assert code == 2 and one_line(err) and gone.name in err and "--force" in err, err
+    assert _snapshot(d) == before
+
+
+def test_deleting_frames_pvd_resumes_with_the_frames_still_there(reference, tmp_path, capsys):
+    """The way out the refusal names: the rebuilt frames.pvd lists only files that exist."""
+    from filament.output.vtk import read_pvd
+
+    d = _unfinished(reference, tmp_path / "d")
+    (d / "frames" / "thread_000005.vtp").unlink()
+    (d / "frames.pvd").unlink()
+    code, _, err = run(capsys, "run", PINNED, *SMALL, "--out", d, "--resume")
+    assert code == 0 and one_line(err) and "missing" in err, err
+    entries = read_pvd(d / "frames.pvd")
+    assert entries and all((d / e["file"]).is_file() for e in entries)
+    names = {Path(e["file"]).name for e in entries}
+    assert "thread_000005.vtp" not in names and "skeins_000005.vtp" not in names
+    assert len(entries) == len(read_pvd(reference / "frames.pvd")) - 3
 
 
 def test_a_checkpoint_of_another_grid_is_refused(reference, tmp_path, capsys):

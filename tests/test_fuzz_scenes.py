@@ -34,6 +34,9 @@ PER_SCENE = 14
 PER_SCENE_ADDED = 2
 RUNS = 30
 SEED = 20261224
+#: how the variants split (docs/output.md quotes these): a change to the checks, to the
+#: bundled scenes or to the generator moves them, and the doc with them
+REFUSED, ACCEPTED = 209, 113
 
 
 def _leaves(node, path=()):
@@ -147,7 +150,7 @@ def test_every_variant_is_refused_in_one_line_or_accepted():
         except Exception as exc:  # noqa: BLE001 - the point: nothing else may escape
             failures.append(f"{path.relative_to(REPO)}: {label}: {type(exc).__name__}: {exc}"[:300])
     assert failures == []
-    assert refused >= len(VARIANTS) // 2     # most mutations are nonsense and refused
+    assert (refused, len(VARIANTS) - refused) == (REFUSED, ACCEPTED)
 
 
 def _short(scene):

@@ -267,6 +267,56 @@ def test_disk_full_on_a_small_tmpfs(reference, tmp_path, capsys):
     assert history(roomy) == history(reference)
 
 
+@pytest.mark.skipif(not _can_mount(), reason="mounting a tmpfs needs root")
+@pytest.mark.parametrize("size", ["100k", "200k", "400k", "700k"])
+def test_an_xdmf_run_on_a_small_tmpfs(tmp_path, capsys, size):
+    """A real full disk under XDMF frames (HDF5 crashes the process once a write of its own
+    fails): exit 5 and one line, no traceback, no temporary file left, an io_error summary;
+    the run moved to a roomy folder resumes to the uninterrupted run's history and frames."""
+    import shutil
+
+    from filament.output.xdmf import stored_frames
+
+    xdmf = [*SMALL, "--set", "output.format=xdmf"]
+    ref = tmp_path / "ref"
+    assert main(["run", str(SCENE), "--out", str(ref), *xdmf]) == 0
+    mnt = tmp_path / "mnt"
+    mnt.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(mnt)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("mount refused")
+    try:
+        d = mnt / "run"
+        p = subprocess.run([sys.executable, "-m", "filament.cli", "run", str(SCENE), "--out", str(d),
+                            *xdmf], env=dict(os.environ, PYTHONPATH=str(REPO)), capture_output=True,
+                           text=True, timeout=300)
+        err = p.stderr
+        assert p.returncode == 5 and err.count("\n") == 1 and "Traceback" not in err, (p.returncode, err)
+        assert err.startswith("error: could not write frames") and "No space left on device" in err, err
+        assert not [q for q in d.rglob("*") if ".tmp" in q.name]
+        s = summary(d)
+        assert s["status"] == "io_error" and s["exit_status"] == 5
+        rows = history(d)
+        assert len(rows) > 1 and rows == history(ref)[:len(rows)]
+        resumable = "last checkpoint: checkpoint_" in err
+        if resumable:
+            name = err.split("last checkpoint: ")[1].split(" ")[0]
+            assert (d / "checkpoints" / name).is_file(), err
+        else:
+            assert "last checkpoint: none" in err and "--force" in err, err
+        roomy = tmp_path / "roomy"
+        shutil.copytree(d, roomy)
+    finally:
+        subprocess.run(["umount", str(mnt)], check=False)
+    if not resumable:
+        return
+    code, _, err = run(capsys, roomy / "scene.toml", "--out", roomy, "--resume", "--quiet")
+    assert code == 0, err
+    assert summary(roomy)["t50"] == summary(ref)["t50"]
+    assert history(roomy) == history(ref)
+    assert [t for _, _, t in stored_frames(roomy)] == [t for _, _, t in stored_frames(ref)]
+
+
 def test_two_runs_started_into_one_folder(tmp_path):
     """The second of two concurrent `filament run`s into one folder: exit 2, one line naming
     the first one's pid and host; the first finishes normally."""

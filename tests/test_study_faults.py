@@ -218,6 +218,65 @@ def test_workers_of_a_killed_driver_exit(tmp_path):
         _clean_up(proc, workers)
 
 
+def _members(out: Path) -> dict[int, dict]:
+    """Each member's record in ``members.jsonl``, without its wall time."""
+    got = {}
+    for line in (out / "members.jsonl").read_text().splitlines():
+        try:
+            rec = json.loads(line)
+        except ValueError:
+            continue   # a line the kill cut short: that member runs again
+        got[rec["member"]] = {k: v for k, v in rec.items() if "wall" not in k}
+    return got
+
+
+def _table(out: Path) -> list[dict]:
+    with open(out / "ensemble.csv", newline="") as fh:
+        return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in csv.DictReader(fh)]
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs /proc")
+def test_an_ensemble_driver_killed_at_three_moments_resumes_to_the_uninterrupted_members(tmp_path):
+    """SIGKILL of an ``--jobs 2`` driver once 1, 4 and 8 of 12 members are recorded: the
+    members recorded before the kill are kept as they were, ``--resume`` runs only the
+    others, and the table is the uninterrupted run's."""
+    argv = ["ensemble", str(ENSEMBLE), "--members", "12", "--seed", "4", "--batch", "1",
+            "--model", "filament", "--jobs", "2", "--quiet"]
+    ref = tmp_path / "ref"
+    assert main([*argv, "--out", str(ref)]) == 0
+    whole, table = _members(ref), _table(ref)
+    assert sorted(whole) == list(range(12))
+    for after in (1, 4, 8):
+        out = tmp_path / f"killed{after}"
+        proc = subprocess.Popen([sys.executable, "-m", "filament.cli", *argv, "--out", str(out)],
+                                cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        log = out / "members.jsonl"
+        workers: list[int] = []
+        try:
+            deadline = time.monotonic() + 180
+            while proc.poll() is None and time.monotonic() < deadline:
+                workers = sorted(set(workers) | set(_children(proc.pid)))
+                if log.is_file() and len(log.read_text().splitlines()) >= after:
+                    break
+                time.sleep(0.02)
+            if proc.poll() is not None:
+                pytest.skip(f"the ensemble ended before {after} members were recorded")
+            proc.kill()
+            proc.wait()
+            assert _gone_within(workers, 15), [p for p in workers if _alive(p)]
+        finally:
+            _clean_up(proc, workers)
+            proc.communicate()
+        kept = _members(out)
+        assert after <= len(kept) < 12, len(kept)
+        assert all(kept[m] == whole[m] for m in kept), after
+        assert not (out / "ensemble.csv").exists() or _table(out) != table
+        assert main([*argv, "--out", str(out), "--resume"]) == 0
+        assert _members(out) == whole, after
+        assert _table(out) == table, after
+        assert json.loads((out / "ensemble.json").read_text())["run"]["members_run"] == 12 - len(kept)
+
+
 def test_a_full_disk_under_ensemble_frames_is_not_a_member_result(tmp_path, capsys, monkeypatch):
     """The disk fills while a member writes its frames: the ensemble stops (exit 5), no
     member records the disk error as its result, and --resume runs that member again."""

@@ -370,7 +370,10 @@ class HistoryWriter:
     def __init__(self, path: Path, columns: Sequence[str], *, resume_at: float | None = None):
         self.path = Path(path)
         self.columns = list(columns)
-        if resume_at is not None and self.path.exists():
+        if resume_at is not None and not self.path.is_file():
+            raise SceneError("--resume", f"found no {str(self.path)!r}; its rows up to the checkpoint "
+                                         "are lost, so restore it or start the run again with --force")
+        if resume_at is not None:
             try:
                 kept = self._rows_until(resume_at)
             except (UnicodeDecodeError, csv.Error) as exc:

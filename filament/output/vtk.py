@@ -62,13 +62,17 @@ _RESUME_RTOL, _RESUME_ATOL = 1e-9, 1e-15
 def _atomic_write_bytes(path: Path, chunks: Sequence[bytes], fsync: bool = True) -> None:
     """Write ``chunks`` to ``path`` so that ``path`` is either the old or the whole new file."""
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as fh:
-        for c in chunks:
-            fh.write(c)
-        fh.flush()
-        if fsync:
-            os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as fh:
+            for c in chunks:
+                fh.write(c)
+            fh.flush()
+            if fsync:
+                os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)   # a full disk gets its space back
+        raise
 
 
 def _as_array(a, dtype=np.float64) -> np.ndarray:
@@ -310,6 +314,49 @@ def _entries_from_files(frames_dir: Path, folder: str, sphere_mesh: bool) -> lis
     return out
 
 
+def _t_keep(resume_at: float) -> float:
+    return float(resume_at) * (1 + math.copysign(_RESUME_RTOL, resume_at)) + _RESUME_ATOL
+
+
+def _missing_frame_error(pvd_path: Path, missing: Path):
+    """The refusal of a resume whose ``frames.pvd`` lists a frame file that is gone."""
+    from ..errors import SceneError
+
+    return SceneError("--resume", f"{str(pvd_path)!r} lists {str(missing)!r}, which is missing; "
+                                  "restore it, or delete frames.pvd to resume with the frames "
+                                  "still there (it is rebuilt from them), or start the run again "
+                                  "with --force")
+
+
+def check_listed_frames(run_path: str | Path, resume_at: float) -> None:
+    """Raise SceneError (``--resume``, exit 2) if the readable ``frames.pvd`` of the run in
+    ``run_path`` lists, up to ``resume_at``, a frame file that is missing: of a one-thread
+    series a ``.vtp``, of a scene of several threads a ``.vtm`` or a file it names.  A
+    missing or damaged ``frames.pvd`` passes (a resume rebuilds it from the files)."""
+    run_path = Path(run_path)
+    pvd_path = run_path / "frames.pvd"
+    if not pvd_path.is_file():
+        return
+    listed, _ = _read_pvd_for_resume(pvd_path)
+    if listed is None:
+        return
+    t_keep = _t_keep(resume_at)
+    for e in listed:
+        if e["timestep"] > t_keep:
+            continue
+        f = run_path / e["file"]
+        if not f.is_file():
+            raise _missing_frame_error(pvd_path, f)
+        if f.suffix == ".vtm":
+            try:
+                sets = [p for _, parts in read_vtm(f) for p in parts.values()]
+            except (OSError, ET.ParseError):
+                continue   # a damaged .vtm: the resume drops that frame
+            for p in sets:
+                if not p.is_file():
+                    raise _missing_frame_error(pvd_path, p)
+
+
 def _xyz(rows) -> np.ndarray:
     """(M, 3) from a list of 2- or 3-vectors (z = 0 for 2-D)."""
     out = np.zeros((len(rows), 3))
@@ -347,6 +394,8 @@ class FrameSeries:
         self._next = 0
         self._closed = False
         damage = None
+        if resume_at is not None and resume_entries is None and pvd:
+            check_listed_frames(self.run_path, resume_at)   # before anything is deleted
         if resume_at is not None and resume_entries is None and pvd and self.pvd_path.exists():
             listed, damage = _read_pvd_for_resume(self.pvd_path)
             if listed is not None:
@@ -484,6 +533,8 @@ class ThreadFrameSeries:
         per_thread: dict[str, list[dict]] | None = None
         listed = None
         damage = None
+        if resume_at is not None:
+            check_listed_frames(self.run_path, resume_at)   # before anything is deleted
         if resume_at is not None and self.pvd_path.exists():
             listed, damage = _read_pvd_for_resume(self.pvd_path)
         if resume_at is not None and listed is None:

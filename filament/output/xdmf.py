@@ -52,6 +52,13 @@ frames with their grids of the index (the dataset ``/index``, JSON), so that a r
 keeps a file without reading every frame's groups.  With ``fsync`` (off in runs, as for
 the .vtp frames), each file and the folder are also fsync'ed when it is closed.
 
+A full disk: HDF5 crashes the process (a segfault as it closes the file) once one of its
+own writes fails, so each write first checks the disk's free space (4 times the frame's
+arrays plus 256 kB) and raises ENOSPC, naming the file, before HDF5 meets the full disk;
+the file being written, whose frames are all later than the last checkpoint, is then
+removed.  An h5py write error that still comes (the disk filled by another process in
+between) is raised as an OSError with its errno where HDF5 names one.
+
 The single-file layout, every frame in one ``frames.h5`` next to the index, which a kill
 can damage, is still read: :func:`frame_files` gives it, and a resume copies its frames
 up to the checkpoint into ``frames/frames-000000.h5`` (first repairing its superblock as
@@ -60,6 +67,8 @@ cost of a frame; the numbers are in docs/performance.md.
 """
 from __future__ import annotations
 
+import contextlib
+import errno
 import json
 import math
 import os
@@ -88,6 +97,10 @@ _PARTS = ("skeins", "thread")  # the thread collection last: meshio's reader tak
 _INDEX_EVERY = 256
 #: the dataset of a closed file that holds its frames' grids of the index (JSON, UTF-8 bytes)
 _OWN_INDEX = "index"
+#: free space a frame write needs besides 4x its arrays: HDF5 crashes the process (it
+#: segfaults as it closes a file) once a write of its own fails, so a full disk is found
+#: before HDF5 writes (:meth:`XdmfFrameSeries._need_room`)
+_ROOM = 256 << 10
 #: what h5py raises on a damaged file
 _H5_ERRORS = (OSError, KeyError, RuntimeError, ValueError)
 
@@ -107,6 +120,22 @@ def _next_index(n: int) -> int:
 
 
 _M32 = 0xFFFFFFFF
+
+
+_H5_ERRNO = re.compile(r"errno = (\d+)")
+
+
+def _as_os_error(exc: Exception, path: Path) -> OSError | None:
+    """The OSError (with its errno and ``path``) an h5py write error stands for, or None
+    when it is not an error of the operating system: HDF5 reports a failed write (a full
+    disk) as an OSError without errno or as a RuntimeError, naming the errno in its text."""
+    m = _H5_ERRNO.search(str(exc))
+    if isinstance(exc, OSError) and exc.errno is not None:
+        return exc if exc.filename else OSError(exc.errno, exc.strerror or str(exc), str(path))
+    if m is None:
+        return OSError(errno.EIO, str(exc), str(path)) if isinstance(exc, OSError) else None
+    n = int(m.group(1))
+    return OSError(n, os.strerror(n), str(path))
 
 
 def _rot(x: int, k: int) -> int:
@@ -351,10 +380,60 @@ class XdmfFrameSeries:
         finally:
             os.close(fd)
 
+    @contextlib.contextmanager
+    def _writing(self):
+        """An HDF5 write that fails (a full disk) raises OSError naming the file, after the
+        file being written is dropped: its frames are later than the last checkpoint (a
+        run closes its file before each checkpoint), and its space is given back."""
+        try:
+            yield
+        except (OSError, RuntimeError) as exc:
+            err = _as_os_error(exc, self._tmp or self.frames_path)
+            if err is None:
+                raise
+            self._abandon()
+            if err is exc:
+                raise
+            raise err from exc
+
+    def _need_room(self, nbytes: int) -> None:
+        """Raise ENOSPC (naming the file) unless the disk has room for ``nbytes`` of arrays
+        and HDF5's metadata: checked before each HDF5 write, so HDF5 itself never meets the
+        full disk (a disk that another process fills in between still can crash it)."""
+        try:
+            st = os.statvfs(self.frames_path)
+        except (OSError, AttributeError):
+            return
+        if st.f_blocks and st.f_bavail * st.f_frsize < _ROOM + 4 * nbytes:   # (0: not reported)
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self._tmp or self.frames_path))
+
+    def _abandon(self) -> None:
+        """Close the file being written as well as HDF5 still can, and remove it."""
+        h5, self._h5 = self._h5, None
+        if h5 is not None:
+            # empty the file first: HDF5 still flushes its metadata as it closes, and a
+            # close that fails leaves objects whose release crashes the process
+            with contextlib.suppress(Exception):
+                os.ftruncate(h5.id.get_vfd_handle(), 0)
+            with contextlib.suppress(Exception):
+                h5.close()
+        if self._tmp is not None:
+            with contextlib.suppress(OSError):
+                self._tmp.unlink(missing_ok=True)
+            self._tmp = None
+        # the frames of the dropped file are gone: the index lists only closed files
+        del self._frames[self._listable:]
+        del self.times[self._listable:]
+
     def _close_file(self) -> None:
         """Close the file being written and give it its name: from then on it is only read."""
         if self._h5 is None:
             return
+        with self._writing():
+            self._close_file_now()
+
+    def _close_file_now(self) -> None:
+        self._need_room(0)
         # the file's own list of its frames and their grids: a resume that keeps the file
         # takes them from here instead of reading every frame's groups
         own = json.dumps(self._frames[self._first:]).encode()
@@ -558,6 +637,11 @@ class XdmfFrameSeries:
         fields.update({k: float(v) for k, v in (field_data or {}).items()})
         pts = _xyz(np.asarray(points, np.float64)) if np.ndim(points) == 2 and np.shape(points)[1] == 2 \
             else np.asarray(points, np.float64)
+        with self._writing():
+            return self._write(key, t, pts, point_data, skeins, fields)
+
+    def _write(self, key, t, pts, point_data, skeins, fields) -> Path:
+        self._need_room(pts.nbytes + sum(np.asarray(v).nbytes for v in (point_data or {}).values()))
         if self._h5 is None:
             self._open()
         frame = {"key": key, "t": t}
