@@ -23,7 +23,7 @@ BENCHMARKS = {
     "threads": "many threads in one scene (one compiled step) against one thread's cost",
     "interactions": "threads acting on each other: the exchange of their flows and the coupled step",
     "stiff_start": "the first stiff steps (start-up drift) and the time order on curved threads at the hagfish stiffness",
-    "tolerance": "rtol against the delivered error through depletion: tilted case C at 30, 45, 70 degrees, rtol 1e-3 .. 1e-8",
+    "tolerance": "rtol against the delivered error through depletion (tilted case C, rtol 1e-3 .. 1e-8) and over a long run (--long)",
     "resolution": "the node count following the thread: mixing members with refinement on and off, the paper's cases",
 }
 

@@ -7,7 +7,11 @@ stretching axis, at ``numerics.rtol`` = 1e-3 .. 1e-8: t50 and t_dep against the 
 tilted reduced model (``model = "reduced"``, ``filament/reduced/tilted.py``), their
 relative errors in units of rtol, the steps, rejected steps and CPU time of the
 stepping.  A run that stops before depleting is a row with its status and message.
-Prints markdown.
+
+``--long``: the delivered error over a long run, ``scenarios/curved/shear_skein.toml``
+(a free skein and its thread turning in shear, 3 s) at rtol = 1e-4 .. 1e-6: the thread
+length at t = 1, 2 and 3 s (dense output) against a Richardson extrapolation of fixed
+steps dt = 2.5e-5 and 1.25e-5 s, in units of rtol.  Prints markdown.
 """
 from __future__ import annotations
 
@@ -56,11 +60,50 @@ def _cell(value, ref, rtol):
     return f"{e:+.2e}", f"{abs(e) / rtol:.2f}"
 
 
+LONG_SCENE = "scenarios/curved/shear_skein.toml"
+LONG_TIMES = (1.0, 2.0, 3.0)
+
+
+def lengths_at(settings: dict, times=LONG_TIMES) -> tuple[list, int, float]:
+    """The thread length at ``times`` (dense output), the steps and the CPU time."""
+    f = Filament(with_settings(load_scene(ROOT / LONG_SCENE), {"output.every": 0.0, **settings}))
+    f.warm_up()
+    t0 = time.process_time()
+    out = []
+    for t in times:
+        status = f.advance_to(t)
+        if status != "running":
+            raise RuntimeError(f"{LONG_SCENE} {settings}: {f.status}: {f.message}")
+        out.append(f.at(t).length if f.t > t else f.length)
+    return out, f.steps, time.process_time() - t0
+
+
+def long_run_table(rtols=(1e-4, 1e-5, 1e-6)) -> None:
+    coarse, _, _ = lengths_at({"numerics.dt": 2.5e-5})
+    fine, _, _ = lengths_at({"numerics.dt": 1.25e-5})
+    ref = [b + (b - a) / 3.0 for a, b in zip(coarse, fine)]
+    print(f"**Delivered error over a long run** ({LONG_SCENE}; thread length against the "
+          "Richardson extrapolation of fixed dt = 2.5e-5 and 1.25e-5 s, in units of rtol; "
+          f"the finer fixed run is within {max(abs(b / r - 1) for b, r in zip(fine, ref)):.1e} of it)")
+    print()
+    print("| rtol | " + " | ".join(f"t = {t:g} s" for t in LONG_TIMES) + " | steps | CPU (s) |")
+    print("|---:|" + "---:|" * (len(LONG_TIMES) + 2))
+    for rtol in rtols:
+        vals, steps, cpu = lengths_at({"numerics.rtol": rtol})
+        print(f"| {rtol:g} | " + " | ".join(f"{abs(v / r - 1) / rtol:.2f}" for v, r in zip(vals, ref))
+              + f" | {steps} | {cpu:.2f} |", flush=True)
+    print()
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="filament bench tolerance", description=__doc__.split("\n\n")[0])
     p.add_argument("--angles-deg", default=",".join(f"{a:g}" for a in ANGLES_DEG))
     p.add_argument("--rtols", default=",".join(f"{r:g}" for r in RTOLS))
+    p.add_argument("--long", action="store_true", help="the delivered error over a long run instead")
     a = p.parse_args(argv)
+    if a.long:
+        long_run_table()
+        return 0
     angles = [float(x) for x in a.angles_deg.split(",")]
     rtols = [float(x) for x in a.rtols.split(",")]
     print(f"**Tilted case C to depletion** ({SCENE}, 32 nodes; errors against the tilted "
