@@ -105,7 +105,7 @@ def error_norm(model, st, wk, length):
         # step: near a depletion q, whose rate V q^(1-p) / p stays finite where the peel
         # speed collapses with the sphere (l ~ tau^p), and l itself where the thread keeps
         # peeling at a finite speed to the end (l ~ tau, where q has a singular slope);
-        # away from one, the two rates change alike and l, the stricter, counts
+        # away from one, q's rate changes by its extra factor q^(1-p) too, and l counts
         if steadier_in_length(st.V[e], es[E_V + e], q, lambda_q(st.lrem[e], p), p):
             eq = el
         if within_tolerance_of_depletion(lnew, es[E_V + e], p, rtol * st.sc[S_T]):

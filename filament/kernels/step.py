@@ -627,8 +627,9 @@ def prescribed_speeds(st, es, dt):
 @njit(cache=True, error_model="numpy")
 def extrapolation_misses(X, Xp, Xpred, dt, dt_prev):
     """Whether the linear extrapolation of ``X`` (from ``Xp``) to the step's end is
-    farther from the prediction ``Xpred`` than half the predicted motion: O(dt) against
-    O(1) of the motion on a smooth path, O(1) after a stiff jump."""
+    farther from the prediction ``Xpred`` than half the predicted motion: the miss is
+    O(dt^2) against the motion's O(dt) on a smooth path, and as large as the motion
+    after a stiff jump."""
     _, _, _, ea, eb = bdf_coefficients(dt, dt_prev, False)
     miss = 0.0
     move = 0.0
