@@ -478,12 +478,18 @@ class Filament:
         wk.end_out[2:4] = new["V"]
         return view
 
+    def _stop_if_length_lost(self) -> bool:
+        """When the steps no longer keep the length (what follows would not be a result):
+        status ``unresolved``, the message saying why; True then."""
+        if self.max_length_error <= MAX_RESOLVED_LENGTH_ERROR:
+            return False
+        self.message = self.resolution_problem() + "; the state then kept"
+        self.status = "unresolved"
+        return True
+
     def _after(self, st: int) -> str:
         self._record_birth()
-        if st in (KL.ST_OK, KL.ST_DEPLETED) and self.max_length_error > MAX_RESOLVED_LENGTH_ERROR:
-            # the steps no longer keep the length: what follows would not be a result
-            self.message = self.resolution_problem() + "; the state then kept"
-            self.status = "unresolved"
+        if st in (KL.ST_OK, KL.ST_DEPLETED) and self._stop_if_length_lost():
             return self.status
         if st == KL.ST_OK:
             return "running"

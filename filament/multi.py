@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from .engine import EXIT_STATUS, MAX_RESOLVED_LENGTH_ERROR, ST_UNRESOLVED, Filament, next_after
+from .engine import EXIT_STATUS, ST_UNRESOLVED, Filament, next_after
 from .kernels import control as KC
 from .kernels import layout as KL
 from .kernels import threads as KT
@@ -239,10 +239,8 @@ class ThreadSet:
                 self.running[j] = 0    # error control: the kernel returned at the depletion
         if st in (KL.ST_OK, KL.ST_DEPLETED):
             for j, fil in enumerate(self.threads):
-                if fil.max_length_error > MAX_RESOLVED_LENGTH_ERROR:
-                    st, k = ST_UNRESOLVED, j   # the steps no longer keep this thread's length
-                    fil.message = fil.resolution_problem() + "; the state then kept"
-                    fil.status = "unresolved"
+                if fil._stop_if_length_lost():
+                    st, k = ST_UNRESOLVED, j
                     break
         if st == KL.ST_OK:
             return "running"

@@ -139,6 +139,22 @@ def _topologies_by_file(run: Path) -> dict[str, list[str]]:
     return out
 
 
+def _assert_topologies_fit_their_counts(run):
+    """Every stored topology of an XDMF run is the polyline (``line_N``) or the vertex
+    list of the point count N its name gives."""
+    import h5py
+
+    from filament.output.xdmf import frame_files
+
+    for path in frame_files(run):
+        with h5py.File(path, "r") as h5:
+            for name, conn in h5["topology"].items():
+                n = int(name.split("_")[1])
+                want = (np.column_stack([np.arange(n - 1), np.arange(1, n)]) if name.startswith("line")
+                        else np.arange(n).reshape(-1, 1))
+                np.testing.assert_array_equal(conn[()], want, err_msg=name)
+
+
 def _grid_counts_by_file(run: Path) -> dict[str, list[int]]:
     """Each frame file the index names -> the point counts of its thread grids, in order."""
     import xml.etree.ElementTree as ET
@@ -158,17 +174,7 @@ def test_xdmf_stores_one_topology_per_point_count(runs, tmp_path):
     """Each frame's grid names the polyline topology of its own point count, in its own
     file; a count that comes back in the same file, or does not change, shares the one
     stored for it there."""
-    import h5py
-
-    from filament.output.xdmf import frame_files
-
-    for path in frame_files(runs["xdmf"]):
-        with h5py.File(path, "r") as h5:
-            for name, conn in h5["topology"].items():
-                n = int(name.split("_")[1])
-                want = (np.column_stack([np.arange(n - 1), np.arange(1, n)]) if name.startswith("line")
-                        else np.arange(n).reshape(-1, 1))
-                np.testing.assert_array_equal(conn[()], want, err_msg=name)
+    _assert_topologies_fit_their_counts(runs["xdmf"])
     assert [n for ns in _grid_counts_by_file(runs["xdmf"]).values() for n in ns] == COUNTS
     # 5 frames: 20, 37, 20, 20, 37 points, one file (a checkpoint after the last): two line topologies
     run = tmp_path / "again"
@@ -380,10 +386,7 @@ def test_xdmf_killed_while_the_point_count_changes_resumes_whole(tmp_path):
     import sys
     import time
 
-    import h5py
     import pyvista as pv
-
-    from filament.output.xdmf import frame_files
 
     rng = random.Random(20261224)
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
@@ -407,13 +410,7 @@ def test_xdmf_killed_while_the_point_count_changes_resumes_whole(tmp_path):
         assert series.times == [1e-3 * k for k in range(round(resume / 1e-3) + 1)], "frames lost"
         series.close()
         kept.append(series.frame_count)
-        for path in frame_files(tmp_path):
-            with h5py.File(path, "r") as h5:
-                for name, conn in h5["topology"].items():
-                    n = int(name.split("_")[1])
-                    want = (np.column_stack([np.arange(n - 1), np.arange(1, n)]) if name.startswith("line")
-                            else np.arange(n).reshape(-1, 1))
-                    np.testing.assert_array_equal(conn[()], want, err_msg=name)
+        _assert_topologies_fit_their_counts(tmp_path)
         reader = pv.get_reader(tmp_path / "frames.xdmf")
         assert len(reader.time_values) == series.frame_count
         for k in sorted({0, series.frame_count // 2, series.frame_count - 1}):

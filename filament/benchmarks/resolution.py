@@ -13,11 +13,22 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 MIXING = ROOT / "scenarios" / "mixing" / "cellular_periodic.toml"
 PAPER = ("pinned_skein", "pinned_thread", "free_skein_thread", "two_skeins", "suction_x0.6")
+
+
+def _run_through_depletions(fil, t_end: float, stop_when_all_depleted: bool) -> None:
+    """Step ``fil`` to ``t_end``, on through each depletion, or until every skein is
+    empty when ``stop_when_all_depleted``."""
+    while fil.status == "running" and fil.t < t_end - 1e-12:
+        if fil.advance_to(t_end) == "depleted":
+            fil.status = "running"
+            if fil.all_depleted and stop_when_all_depleted:
+                break
 
 
 def _member(scene, t_end: float) -> dict:
@@ -27,12 +38,7 @@ def _member(scene, t_end: float) -> dict:
     fil = Filament(scene)
     fil.warm_up()
     start = time.perf_counter()
-    while fil.status == "running" and fil.t < t_end - 1e-12:
-        st = fil.advance_to(t_end)
-        if st == "depleted":
-            fil.status = "running"
-            if fil.all_depleted and scene.run.stop == "depleted":
-                break
+    _run_through_depletions(fil, t_end, scene.run.stop == "depleted")
     wall = time.perf_counter() - start
     problem = fil.resolution_problem()
     status = fil.status if fil.status != "running" else ("unresolved" if problem else "done")
@@ -72,16 +78,9 @@ def paper_table() -> None:
     print("| case | t50 (s) | t_dep (s) | nodes | nodes_max | regrids |")
     print("|---|---|---|---|---|---|")
     for name in PAPER:
-        sc = load_scene(ROOT / "scenarios" / "paper" / f"{name}.toml")
-        from dataclasses import replace
-        sc = replace(sc, model="filament")
+        sc = replace(load_scene(ROOT / "scenarios" / "paper" / f"{name}.toml"), model="filament")
         fil = Filament(sc)
-        while fil.status == "running" and fil.t < sc.run.t_end - 1e-12:
-            st = fil.advance_to(sc.run.t_end)
-            if st == "depleted":
-                fil.status = "running"
-                if fil.all_depleted:
-                    break
+        _run_through_depletions(fil, sc.run.t_end, True)
         r = fil.resolution_summary
         t50 = f"{fil.t50:.6g}" if fil.t50 is not None else "-"
         tdep = f"{fil.t_dep:.6g}" if fil.t_dep is not None else "-"
@@ -104,11 +103,11 @@ def main(argv=None) -> int:
         return 0
     print(f"{'member':>6} {'refine':>6} {'status':>10} {'t (s)':>7} {'L (mm)':>8} {'nodes':>6} "
           f"{'max':>6} {'local':>7} {'turn':>6} {'len err':>9} {'regrids':>7} {'wall s':>7}")
-    import tomllib
+    from ..scene import _parse_value
 
     settings = {}
     for item in a.set:
         key, _, value = item.partition("=")
-        settings[key] = tomllib.loads(f"v = {value}")["v"]
+        settings[key.strip()] = _parse_value(value.strip(), key.strip())
     mixing_table(Path(a.scene), a.members, a.seed, a.t_end, a.refine_off, settings)
     return 0

@@ -17,13 +17,12 @@ from __future__ import annotations
 
 import argparse
 import math
-import tempfile
 import time
-from pathlib import Path
 
 from ..bundled import bundled_root
 from ..engine import Filament
-from ..runner import run_scene
+from ..reduced.model import reduced_case
+from ..reduced.tilted import tilted_times
 from ..scene import load_scene, with_settings
 
 ROOT = bundled_root()
@@ -34,11 +33,9 @@ RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
 
 def reference(angle_deg: float) -> tuple[float, float]:
     """t50 and t_dep of the tilted reduced model at ``angle_deg``."""
-    scene = with_settings(load_scene(ROOT / SCENE), {"model": "reduced",
-                                                      "thread.angle": math.radians(angle_deg)})
-    with tempfile.TemporaryDirectory() as tmp:
-        r = run_scene(scene, Path(tmp) / "reduced", force=True, quiet=True)
-    return float(r["t50"]), float(r["t_dep"])
+    scene = with_settings(load_scene(ROOT / SCENE), {"thread.angle": math.radians(angle_deg)})
+    r = tilted_times(reduced_case(scene).case)
+    return float(r.t50), float(r.t_dep)
 
 
 def full_row(angle_deg: float, rtol: float) -> dict:
