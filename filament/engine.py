@@ -19,6 +19,7 @@ import time
 
 import numpy as np
 
+from .laws import slenderness
 from .flows import FlowField
 from .grid import boundary_weights, sigma_grid
 from .kernels import layout as KL
@@ -201,6 +202,7 @@ class Filament:
         self.refine = nm.refine
         self.nodes_min = N
         self.others = False   # the other threads' scratch in the workspace (filament.multi)
+        self.contact = False  # the contact velocities in the workspace (filament.multi)
         RG.set_limits(par, self.max_turn, self.max_spacing, N, self.refine, N, self.max_nodes)
         par[KL.P_MAX_DEFECT] = MAX_RESOLVED_LENGTH_ERROR
         par[KL.P_TEND] = scene.run.t_end
@@ -213,6 +215,8 @@ class Filament:
         diag = np.zeros(KL.N_DIAG)
         diag[KL.D_MINT] = np.inf
         diag[KL.D_MAXT] = -np.inf
+        diag[KL.D_MINGAP] = np.inf
+        diag[KL.D_MINGAP_RUN] = np.inf
         diag[KL.D_T50] = np.nan
         diag[KL.D_TDEP0] = np.nan
         diag[KL.D_TDEP0 + 1] = np.nan
@@ -249,7 +253,8 @@ class Filament:
         if nodes == self.nodes:
             return
         self.state, self._work = RG.redraw(self.state, self._work, self.par, nodes,
-                                           nonlocal_sbt=self.nonlocal_sbt, others=self.others)
+                                           nonlocal_sbt=self.nonlocal_sbt, others=self.others,
+                                           contact=self.contact)
         self._set_grid(nodes)
         diag = self.state.diag
         diag[KL.D_REGRIDS] += 1.0
@@ -570,6 +575,13 @@ class Filament:
                             "after the coupling's passes): threads this close act on each other as "
                             "strongly as the fluid's drag on each; start them further apart, or run "
                             "without [hydrodynamics]; last good state kept")
+        elif diag[KL.D_BADQTY] == KL.BAD_CONTACT:
+            self.status = "blowup"
+            self.message = (f"the contact pushes did not separate the threads within the step at "
+                            f"t = {t:.6g} s (dt = {dt:.3g} s; still {diag[KL.D_BADVAL]:.2g} of the "
+                            "contact distance inside after the passes): the step moves them into "
+                            "each other further than the pushes undo; a smaller numerics.dt (or "
+                            "error control, numerics.rtol) carries it; last good state kept")
         elif diag[KL.D_BADQTY] == KL.BAD_STEP:
             defect = float(diag[KL.D_BADVAL])
             # the linearisation error grows like the square of the step's displacement: the
@@ -756,7 +768,22 @@ class Filament:
             out[f"{name}_X_y"] = X[node, 1]
             if self.dims == 3:
                 out[f"{name}_X_z"] = X[node, 2]
+        if self.contact:
+            # this thread's pairs within range and smallest surface gap (m; inf: no pair)
+            out["contacts"] = int(self.diag[KL.D_CONTACTS])
+            out["min_gap"] = float(self.diag[KL.D_MINGAP])
         return out
+
+    def contact_force_density(self) -> np.ndarray:
+        """(N, 3) the contact force density of the last step, N/m: the push velocity of
+        each node (kernels/contact.py) times the local perpendicular drag."""
+        N = self.nodes
+        u = self._work.ct_u
+        if not self.contact or u.shape[0] != N:
+            return np.zeros((N, 3))
+        eta = float(self._work.ends[KL.E_ETA])
+        delta = float(slenderness(self.par[KL.P_R], self.length))
+        return u * (eta / (1.0 + 2.0 * delta))
 
     def frame(self) -> dict:
         """Everything a VTK frame holds (thread point data, skeins, field data)."""
@@ -776,6 +803,8 @@ class Filament:
             "velocity": vel,
             "drag": drag,
         }
+        if self.contact:
+            point_data["contact_force"] = self.contact_force_density()
         skeins = []
         field = {"t": self.t, "L": self.length}
         for e, name in enumerate(self.end_names):
@@ -808,7 +837,8 @@ class Filament:
             # a state saved on another grid (a regridded run): arrays of its size
             N, d = np.asarray(state["X"]).shape
             self.state = KL.State(**{k: np.array(state[k], copy=True) for k in KL.STATE_FIELDS})
-            self._work = KL.allocate_work(N, d, nonlocal_sbt=self.nonlocal_sbt, others=self.others)
+            self._work = KL.allocate_work(N, d, nonlocal_sbt=self.nonlocal_sbt, others=self.others,
+                                           contact=self.contact)
             self._set_grid(nodes)
         for k in KL.STATE_FIELDS:
             getattr(self.state, k)[...] = np.asarray(state[k])

@@ -44,6 +44,41 @@ def check_scene(scene: Scene) -> None:
             if top in ("thread", "tail", "head"):
                 raise SceneError(f"threads[{i}].{exc.field}", exc.problem) from None
             raise
+    if scene.contact.on(len(scene.threads)):
+        _check_apart(scene)
+
+
+def _check_apart(scene: Scene) -> None:
+    """With contact, no thread may start inside another: the pushes separate threads that
+    touch, not threads already through each other.  Checked on the starting centrelines
+    (their segments sampled, at the scene's node count)."""
+    from scipy.spatial import cKDTree
+
+    from .engine import initial_centreline
+
+    nm = scene.numerics
+    lines = []
+    for i in range(len(scene.threads)):
+        one = scene.thread_scene(i)
+        X = initial_centreline(one, nm.nodes, scene.dimensions)
+        X3 = np.zeros((len(X), 3))
+        X3[:, :X.shape[1]] = X
+        w = np.linspace(0.0, 1.0, 8, endpoint=False)
+        pts = (X3[:-1, None, :] + w[None, :, None] * np.diff(X3, axis=0)[:, None, :]).reshape(-1, 3)
+        lines.append((np.vstack([pts, X3[-1]]), one.thread.radius))
+    trees = [cKDTree(p) for p, _ in lines]
+    for j in range(1, len(lines)):
+        pj, rj = lines[j]
+        for i in range(j):
+            pi, ri = lines[i]
+            D = ri + rj
+            d, _ = trees[i].query(pj, distance_upper_bound=D * (1.0 - scene.contact.tolerance))
+            if np.isfinite(d).any():
+                gap = float(d[np.isfinite(d)].min())
+                raise SceneError(f"threads[{j}].thread", f"starts inside threads[{i}] "
+                                 f"({scene.thread_names[i]!r}): centrelines {gap:.3g} m apart, "
+                                 f"less than their radii's sum {D:.3g} m; move it, or set "
+                                 "contact.enabled = false")
 
 
 class ThreadSet:
@@ -63,12 +98,21 @@ class ThreadSet:
         self.threads = [Filament(scene.thread_scene(i)) for i in range(len(scene.threads))]
         #: the threads act on each other (an effect of [hydrodynamics] with two threads or more)
         self.interacting = bool(scene.hydrodynamics.effects()) and len(self.threads) > 1
-        if self.interacting:
-            for fil in self.threads:
-                N, d = fil.state.X.shape
-                fil.others = True
-                fil._work = KL.allocate_work(N, d, nonlocal_sbt=fil.nonlocal_sbt, others=True)
-                fil.par[KL.P_OTHERS] = 1.0
+        #: steric contact between the threads and their spheres (kernels/contact.py)
+        self.contact = scene.contact.on(len(self.threads))
+        #: every thread takes the same steps, one at a time for all
+        self.lockstep = self.interacting or self.contact
+        for fil in self.threads:
+            if not (self.interacting or self.contact):
+                break
+            N, d = fil.state.X.shape
+            fil.others = self.interacting
+            fil.contact = self.contact
+            fil._work = KL.allocate_work(N, d, nonlocal_sbt=fil.nonlocal_sbt, others=fil.others,
+                                         contact=fil.contact)
+            fil.par[KL.P_OTHERS] = 1.0 if self.interacting else 0.0
+            fil.par[KL.P_CONTACT] = 1.0 if self.contact else 0.0
+            fil.par[KL.P_CONTACT_TOL] = scene.contact.tolerance
         self.adaptive = self.threads[0].adaptive
         self.dt = scene.numerics.dt
         first = self.threads[0]
@@ -112,9 +156,9 @@ class ThreadSet:
             if st == KL.ST_OK and taken < steps:
                 st, k = self._drive(lambda n: KT.advance_adaptive_threads(
                     np.inf, n, *self._args(), self._status, self.interacting), int(steps) - taken)
-        elif self.interacting:
+        elif self.lockstep:
             st, k = self._drive(lambda n: KT.advance_interacting_threads(
-                np.inf, n, *self._args(), self.freeze, self._status), int(steps))
+                np.inf, n, *self._args(), self.freeze, self._status, self.interacting), int(steps))
         else:
             # each thread to the same grid time (a thread whose grid was redrawn on the
             # way catches up with the others)
@@ -141,7 +185,7 @@ class ThreadSet:
         left = steps
         while True:
             st, done, k = call(int(left) if left is not None else 1 << 62)
-            if not self.adaptive and not self.interacting:
+            if not self.adaptive and not self.lockstep:
                 self._sync_clock()
             if left is not None:
                 left -= done
@@ -174,9 +218,10 @@ class ThreadSet:
             if st == KL.ST_OK and self.t < t_stop:
                 st, k = self._drive(lambda n: KT.advance_adaptive_threads(
                     float(t_stop), n, *self._args(), self._status, self.interacting), int(max_steps))
-        elif self.interacting:
+        elif self.lockstep:
             st, k = self._drive(lambda n: KT.advance_interacting_threads(
-                float(t_stop), n, *self._args(), self.freeze, self._status), int(max_steps))
+                float(t_stop), n, *self._args(), self.freeze, self._status, self.interacting),
+                int(max_steps))
         else:
             st, k = self._drive(lambda n: KT.advance_threads(float(t_stop), n, *self._args(),
                                                              self.freeze), int(max_steps))
@@ -187,8 +232,9 @@ class ThreadSet:
         :meth:`filament.engine.Filament.warm_up`)."""
         if self.adaptive:
             KT.advance_adaptive_threads(-np.inf, 0, *self._args(), self._status, self.interacting)
-        elif self.interacting:
-            KT.advance_interacting_threads(-np.inf, 0, *self._args(), self.freeze, self._status)
+        elif self.lockstep:
+            KT.advance_interacting_threads(-np.inf, 0, *self._args(), self.freeze, self._status,
+                                           self.interacting)
         else:
             KT.advance_threads(-np.inf, 0, *self._args(), self.freeze)
         self.threads[0].derivatives()
@@ -328,7 +374,16 @@ class ThreadSet:
             "max_constraint_defect": float(fil.diag[KL.D_DEFECT]),
             "min_tension": float(fil.diag[KL.D_MINT]) if math.isfinite(fil.diag[KL.D_MINT]) else None,
             "effects": fil.effects, **fil.resolution_summary,
+            **(self._contact_summary(fil.diag[KL.D_MINGAP_RUN], fil.diag[KL.D_CONTACTS_MAX])
+               if self.contact else {}),
         }
+
+    @staticmethod
+    def _contact_summary(min_gap: float, most: float) -> dict:
+        """The smallest surface gap (m; None when no pair ever came within range) and the
+        most pairs in contact at once."""
+        return {"min_gap": float(min_gap) if math.isfinite(min_gap) else None,
+                "contacts_max": int(most)}
 
 
 # ----------------------------------------------------------------------------- a run
@@ -474,6 +529,8 @@ def _simulate(ts: ThreadSet, scene: Scene, run_dir, progress) -> dict:
         "thread_count": len(ts), "threads": per,
         "coupling_solves_per_step": (float(sc[KT.C_SOLVES]) / float(sc[KT.C_TRIES])
                                      if ts.interacting and sc[KT.C_TRIES] > 0 else None),
+        **(ts._contact_summary(min(f.diag[KL.D_MINGAP_RUN] for f in ts.threads),
+                               sc[KT.C_CONTACTS_MAX]) if ts.contact else {}),
     }
 
 

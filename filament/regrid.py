@@ -223,7 +223,7 @@ _FIXED_SIZE_WORK = {"ends", "end_out", "stencil", "nl_h", "ot_sph", "ot_probe", 
 
 
 def redraw(state: KL.State, work: KL.Work, par: np.ndarray, nodes: int, *, nonlocal_sbt: bool,
-           others: bool) -> tuple[KL.State, KL.Work]:
+           others: bool, contact: bool = False) -> tuple[KL.State, KL.Work]:
     """The state and workspace of a thread moved to ``nodes`` nodes (see the module)."""
     N, d = state.X.shape
     pinned = tuple(int(c) in (KL.END_PINNED, KL.END_SKEIN_PINNED) for c in state.code[:2])
@@ -246,7 +246,7 @@ def redraw(state: KL.State, work: KL.Work, par: np.ndarray, nodes: int, *, nonlo
             new[name] = np.array(getattr(state, name), copy=True)
     new_state = KL.State(**new)
 
-    fresh = KL.allocate_work(nodes, d, nonlocal_sbt=nonlocal_sbt, others=others)
+    fresh = KL.allocate_work(nodes, d, nonlocal_sbt=nonlocal_sbt, others=others, contact=contact)
     sigma = np.linspace(0.0, 1.0, nodes)
     fields = {}
     for name in KL.Work._fields:

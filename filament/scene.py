@@ -74,7 +74,7 @@ from .laws import peel_coefficient_np, sphere_drag_np, stored_length_np, thread_
 
 __all__ = [
     "SceneError", "Scene", "Fluid", "Flow", "Thread", "End", "Peel", "Run", "Numerics",
-    "Output", "FlowTime", "Hydrodynamics", "load_scene", "parse_scene", "apply_overrides",
+    "Output", "FlowTime", "Hydrodynamics", "Contact", "load_scene", "parse_scene", "apply_overrides",
     "with_settings",
     "SUCTION_COEFFICIENTS", "parse_angle", "resolved_dict", "resolved_toml", "scene_hash",
     "reference_markdown", "Key", "setting", "table",
@@ -447,6 +447,24 @@ class Hydrodynamics:
                                       ("nonlocal", self.nonlocal_sbt)) if on]
 
 
+@dataclass(frozen=True)
+class Contact:
+    """Steric contact: threads touch and push each other apart instead of passing through
+    (kernels/contact.py, docs/theory.md)."""
+    enabled: bool | None = setting(None, "boolean", default_text="on with two threads or more",
+                                   doc="threads touching each other or a sphere push apart: "
+                                       "centrelines stay 2 thread.radius apart (R + r from a "
+                                       "sphere's centre), and a thread does not cross itself",
+                                   note="needs [[threads]] (a single thread that folds: one entry)")
+    tolerance: float = setting(0.01, "number", lo=0.0, lo_open=True, hi=0.5, unit="1",
+                               doc="the overlap a step may leave, as a fraction of the contact "
+                                   "distance")
+
+    def on(self, threads: int) -> bool:
+        """Whether contact is built for a scene of ``threads`` threads."""
+        return self.enabled if self.enabled is not None else threads > 1
+
+
 #: slender-body theory's expansion parameter r/L0 above which ``nonlocal`` is refused
 NONLOCAL_MAX_EPS = 0.1
 
@@ -488,6 +506,7 @@ class Scene:
     numerics: Numerics = table(required=False, doc="discretisation and time stepping")
     output: Output = table(required=False, doc="what to write")
     hydrodynamics: Hydrodynamics = table(required=False, doc="effects beyond local drag")
+    contact: Contact = table(required=False, doc="steric contact between threads and spheres")
     description: str = setting("", "string", doc="free text")
     #: the threads of a multi-thread scene ([[threads]]); () for a scene of one thread, which
     #: is then ``thread``, ``tail`` and ``head`` (with threads: those of the first entry)
@@ -548,6 +567,8 @@ class Scene:
                                     for f in self.thread_scene(i).effects()))
             if self.hydrodynamics.effects() and len(self.threads) > 1:
                 fx.append("threads:interact")   # kernels/interactions.py
+            if self.contact.on(len(self.threads)):
+                fx.append("contact")            # kernels/contact.py
             return fx
         fx = ["drag", "tension", "flow:" + self.flow.kind]
         if self.flow.kind == "cellular" and self.flow.amplitude and self.flow.frequency:
@@ -894,6 +915,8 @@ def _read_field(s: "_Section", cls, name: str, variant: str | None = None, *,
             raise SceneError(s._name(key), f"must be {' or '.join(str(c) for c in k.choices)}, got {v}")
         return v
     if t == "boolean":
+        if default is None and not s.has(key):
+            return None      # an optional switch (contact.enabled): absent means "the default rule"
         return s.boolean(key, default)
     if t == "string":
         return s.string(key, default, choices=k.choices)
@@ -1407,6 +1430,10 @@ def _check_consistency(scene: Scene, thread_entry: bool = False) -> None:
     th = scene.thread
     tail, head = scene.tail, scene.head
     hd = scene.hydrodynamics
+    if scene.contact.enabled and not thread_entry and not scene.threads:
+        raise SceneError("contact.enabled", "needs a scene of [[threads]] (for one thread that "
+                                            "folds on itself, write it as a single [[threads]] "
+                                            "entry)")
     if hd.skein_flow and not (tail.has_sphere or head.has_sphere) and not thread_entry:
         raise SceneError("hydrodynamics.skein_flow", "needs a sphere on the thread (tail.kind or "
                          "head.kind = skein or bead), got none")

@@ -44,7 +44,11 @@ nodes = 16
 dt = 5.0e-4
 [output]
 every = 0.01
+[contact]
+enabled = false
 """
+#: (without contact: thread b's released thread runs into a's skein at t ~ 0.03 s, which
+#: the single runs cannot show)
 #: thread b: its skein smaller (it depletes first, at about 0.14 s against 0.23 s) and
 #: 0.5 mm downstream of a
 THREADS = """

@@ -48,7 +48,10 @@ P_REFINE_SPACING, P_COARSEN_SPACING, P_NODES_MIN = 29, 30, 31
 P_MAX_DEFECT = 32
 #: run.t_end: an error-controlled run's last step is shortened to land on it
 P_TEND = 33
-N_PAR = 34
+#: 1: steric contact (kernels/contact.py); the overlap it allows, relative to the contact
+#: distance (contact.tolerance)
+P_CONTACT, P_CONTACT_TOL = 34, 35
+N_PAR = 36
 
 # --- indices into the state scalars ``State.sc``
 S_T, S_STEPS, S_FIRST, S_SUB = 0, 1, 2, 3   # S_SUB: 1 once sub-stepping to depletion
@@ -71,7 +74,11 @@ D_TURNNODE = 16     # the node of D_TURN
 D_REGRIDS = 17      # grids redrawn so far (filament.regrid)
 D_NODES_MIN, D_NODES_MAX = 18, 19   # the fewest and most nodes the thread has had
 D_COARSEN_AFTER = 20   # the grid is not coarsened before this step count (after a refused step)
-N_DIAG = 21
+# contact (kernels/contact.py): the last solved step's pairs within range and smallest
+# surface gap (m; inf without pairs), and over the accepted steps the most pairs and the
+# smallest gap
+D_CONTACTS, D_MINGAP, D_CONTACTS_MAX, D_MINGAP_RUN = 21, 22, 23, 24
+N_DIAG = 25
 
 # --- step status
 ST_OK, ST_DEPLETED, ST_BLOWUP, ST_ILLPOSED, ST_SINGULAR = 0, 1, 2, 3, 4
@@ -83,6 +90,7 @@ ST_REGRID = 5
 # quantities named in a blow-up diagnostic (D_BADQTY)
 BAD_TENSION, BAD_PEEL, BAD_POSITION, BAD_STEP = 1.0, 2.0, 3.0, 4.0
 BAD_INTERACTION = 5.0   # the threads' flows on each other did not settle within a step
+BAD_CONTACT = 6.0       # the contact pushes did not separate the threads within a step
 
 #: right-hand-side columns of the coupled system: the particular solution and the
 #: responses to unit peel speeds at the tail and the head
@@ -93,7 +101,8 @@ State = namedtuple("State", "X Xp Xpp tau taup V Vp lrem lremp lrempp sends send
 Work = namedtuple("Work", "Xs inv pts3 u3 J3 seg tang stiff wstar hist blk rhs "
                           "Xnew tau_new Xdot wvel T_out end_out ends stencil "
                           "nl_x nl_t nl_f nl_fp nl_v nl_off nl_h "
-                          "ot_u ot_prev ot_x ot_tgt ot_f ot_fp ot_w ot_sph ot_probe ot_probe_u ot_probe_prev")
+                          "ot_u ot_prev ot_x ot_tgt ot_f ot_fp ot_w ot_sph ot_probe ot_probe_u ot_probe_prev "
+                          "ct_u")
 
 #: per-step end scalars of the step, ``Work.ends`` (their slots are E_*; N_ENDS are used)
 ENDS_SLOTS = 97
@@ -140,14 +149,16 @@ PROBES = 7
 PROBE_STEP = 1e-2
 
 
-def allocate_work(N: int, d: int, nonlocal_sbt: bool = False, others: bool = False) -> Work:
+def allocate_work(N: int, d: int, nonlocal_sbt: bool = False, others: bool = False,
+                  contact: bool = False) -> Work:
     """Scratch for a thread of ``N`` nodes in ``d`` dimensions (nothing else is allocated).
 
     ``nonlocal_sbt``: the nonlocal operator's scratch (points, tangents, the extrapolated
     force and the force of the step before, the operator's output; one thread's offsets and
     spacing), empty without the effect.  ``others``: the scratch of a thread that feels the
     other threads of its scene and acts on them (their flow at its nodes; its points,
-    targets, force density and spheres as a source), empty otherwise."""
+    targets, force density and spheres as a source), empty otherwise.  ``contact``: the
+    contact velocities of its nodes (kernels/contact.py), empty otherwise."""
     b = d + 1
     nn = N if nonlocal_sbt else 0
     no = N if others else 0
@@ -167,4 +178,5 @@ def allocate_work(N: int, d: int, nonlocal_sbt: bool = False, others: bool = Fal
         ot_sph=np.zeros((3, 2, OT_SLOTS)),
         ot_probe=np.zeros((2, PROBES, 3)), ot_probe_u=np.zeros((2, PROBES, 3)),
         ot_probe_prev=np.zeros((2, PROBES, 3)),
+        ct_u=np.zeros((N if contact else 0, 3)),
     )

@@ -53,8 +53,9 @@ from .layout import (BAD_PEEL, BAD_POSITION, BAD_STEP, BAD_TENSION, D_BADNODE, D
                      ST_BLOWUP, ST_DEPLETED, ST_ILLPOSED, ST_OK, ST_SINGULAR, E_A, E_ALPHA, E_B,
                      E_C0, E_DEPL, E_ETA, E_FIRST, E_HA, E_HB, E_HNEW, E_KFREE, E_KIND, E_LNEXT,
                      E_MEXP, E_NEXPL, E_PEEL, E_PRESCRIBED, E_R, E_SEGMAX, E_SEGMIN, E_TCORR,
-                     E_TDEP, E_V, E_VEXPL, E_VFIX, E_VSTAR, E_W, E_ZETA, N_ENDS, E_PREDICT)
+                     E_TDEP, E_V, E_VEXPL, E_VFIX, E_VSTAR, E_W, E_ZETA, N_ENDS, E_PREDICT, P_CONTACT)
 from .native import step_solve
+from .contact import add_contact_velocity
 from .interactions import add_other_threads_flow
 from .nonlocal_flow import add_nonlocal_flow, thread_length
 from .sphere_flow import add_sphere_flows
@@ -313,6 +314,9 @@ def solve_step(model, st, wk):
         if par[P_OTHERS] > 0.0:
             # the other threads' flow at this thread's nodes, explicit (kernels/interactions.py)
             add_other_threads_flow(model, st, wk)
+        if par[P_CONTACT] > 0.0:
+            # the contact pushes found so far in this step (kernels/contact.py)
+            add_contact_velocity(model, st, wk)
         # ---- 3. the coupled system, solved for the peel speeds' three columns
         assemble(model, st, wk, c0, eta, iso, anis, h_op, h_c, h_t, h_h)
         smallest = solve_coupled(model, wk, st.code, c0, eta, iso, anis, h_op, h_c, h_t, h_h)

@@ -32,12 +32,14 @@ import math
 from numba import njit
 from numba.typed import List
 
+from .contact import MAX_CONTACT_PASSES, MAX_GAIN, clear_contact_velocities, contact_pass
 from .control import LIMIT_POSITIONS, error_norm, landing_step, pi_step_factor, rejected_step_factor
 from .interactions import (COUPLING_REFUSE, COUPLING_SETTLE_PASSES, COUPLING_STALL, COUPLING_TOL,
                            MAX_COUPLING_PASSES, exchange_flows, record_spheres,
                            shift_sphere_records)
-from .layout import (BAD_INTERACTION, D_BADQTY, D_BADVAL, E_HNEW, END_SKEIN, END_SKEIN_PINNED,
-                     P_DT, P_DTMAX, P_DTMIN, P_NONLOCAL, P_TEND,
+from .layout import (BAD_CONTACT, BAD_INTERACTION, D_BADQTY, D_BADVAL, D_CONTACTS, D_CONTACTS_MAX,
+                     D_MINGAP, D_MINGAP_RUN, E_HNEW, END_SKEIN, END_SKEIN_PINNED,
+                     P_CONTACT, P_CONTACT_TOL, P_DT, P_DTMAX, P_DTMIN, P_NONLOCAL, P_TEND,
                      P_SKEIN_FLOW, S_DTNEXT, S_FIRST, S_LIMIT, S_REJECTED, S_STEPS, S_SUB, S_T,
                      SPH_LATEST, ST_BLOWUP, ST_DEPLETED, ST_OK, ST_REGRID)
 from .nonlocal_flow import step_ratio_limit
@@ -46,10 +48,12 @@ from .step import (SUBSTEPS, commit_step, nears_depletion, regrid_wanted, skein_
 
 # slots of the shared clock (C_SUB: 1 while the interacting threads sub-step together;
 # C_TRIES, C_SOLVES: the steps tried with the threads' flows exchanged so far, sub-steps
-# and rejected steps included, and the solves they took, the coupling's passes included)
+# and rejected steps included, and the solves they took, the coupling's passes included;
+# C_CONTACTS, C_CONTACTS_MAX: the pairs in contact after the last accepted step, and the
+# most at once so far)
 (C_T, C_STEPS, C_DTNEXT, C_ERRPREV, C_REJECTED, C_DTLO, C_DTHI, C_LIMIT, C_DTPREV, C_SUB,
- C_TRIES, C_SOLVES) = range(12)
-N_CLOCK = 12
+ C_TRIES, C_SOLVES, C_CONTACTS, C_CONTACTS_MAX) = range(14)
+N_CLOCK = 14
 
 
 @njit(cache=True, error_model="numpy")
@@ -188,7 +192,7 @@ def advance_adaptive_threads(t_stop, max_steps, models, states, works, running, 
             st.sc[S_LIMIT] = limit
             st.sc[S_DTNEXT] = clock[C_DTNEXT]
             return ST_BLOWUP, done, worst   # the tolerance needs a step below dt_min
-        event = commit_all(models, states, works, running, status, interacting)
+        event = commit_all(models, states, works, running, status, interacting, clock)
         t_new = clock[C_T]
         for k in range(n):
             if running[k] != 0:
@@ -272,7 +276,61 @@ def solve_all(models, states, works, running, status, interacting, clock):
     ``interacting``: the other threads' flow is exchanged first, from the extrapolated
     sources, then iterated to convergence with the sources of each solution
     (kernels/interactions.py); a coupling that does not settle fails the step
-    (ST_BLOWUP, BAD_INTERACTION, on the thread whose flow changed most)."""
+    (ST_BLOWUP, BAD_INTERACTION, on the thread whose flow changed most).  With contact
+    (``par[P_CONTACT]``) the step is then solved again with the contact pushes until no
+    pair overlaps by more than the tolerance (kernels/contact.py); a step that does not
+    get there fails (ST_BLOWUP, BAD_CONTACT, on the thread that overlaps most)."""
+    contact = models[0].par[P_CONTACT] > 0.0
+    if contact:
+        clear_contact_velocities(works, running)
+    failed = _solve_coupled_flows(models, states, works, running, status, interacting, clock)
+    if failed >= 0 or not contact:
+        return failed
+    return _solve_contacts(models, states, works, running, status, interacting, clock)
+
+
+@njit(cache=True, error_model="numpy")
+def _solve_contacts(models, states, works, running, status, interacting, clock):
+    """The contact passes of :func:`solve_all` after its first solve."""
+    event = _any_depleted(status)
+    over = 0.0
+    worst = -1
+    gain = 1.0
+    last = math.inf
+    for p in range(MAX_CONTACT_PASSES + 1):
+        over, worst = contact_pass(models, states, works, running, gain)
+        if over <= models[0].par[P_CONTACT_TOL]:
+            return -1
+        if over > 0.5 * last:
+            gain = min(2.0 * gain, MAX_GAIN)   # the threads give way less than the pushes ask
+        last = over
+        if p == MAX_CONTACT_PASSES:
+            break
+        if interacting:
+            exchange_flows(models, states, works, running, True)
+        failed = _solve_each(models, states, works, running, status)
+        clock[C_SOLVES] += 1.0
+        if failed >= 0:
+            return failed
+        event = event or _any_depleted(status)
+    if event:
+        # as for the flows: a step in which a skein runs out is backward Euler and accepted
+        return -1
+    if worst < 0 or running[worst] == 0:
+        worst = 0
+        while running[worst] == 0:
+            worst += 1
+    diag = states[worst].diag
+    diag[D_BADQTY] = BAD_CONTACT
+    diag[D_BADVAL] = over
+    status[worst] = ST_BLOWUP
+    return worst
+
+
+@njit(cache=True, error_model="numpy")
+def _solve_coupled_flows(models, states, works, running, status, interacting, clock):
+    """The step of every running thread with the other threads' flows (the fixed-point
+    iteration of :func:`solve_all`)."""
     if interacting:
         exchange_flows(models, states, works, running, False)
     failed = _solve_each(models, states, works, running, status)
@@ -314,7 +372,7 @@ def solve_all(models, states, works, running, status, interacting, clock):
 
 
 @njit(cache=True, error_model="numpy")
-def commit_all(models, states, works, running, status, interacting):
+def commit_all(models, states, works, running, status, interacting, clock):
     """Commit every running thread's solved step (with the other threads' flows: its
     spheres' record first); True when a skein ran out."""
     event = False
@@ -327,6 +385,15 @@ def commit_all(models, states, works, running, status, interacting):
         commit_step(models[k], states[k], works[k], status[k])
         if status[k] == ST_DEPLETED:
             event = True
+    if models[0].par[P_CONTACT] > 0.0:
+        pairs = 0.0
+        for k in range(len(models)):
+            diag = states[k].diag
+            diag[D_CONTACTS_MAX] = max(diag[D_CONTACTS_MAX], diag[D_CONTACTS])
+            diag[D_MINGAP_RUN] = min(diag[D_MINGAP_RUN], diag[D_MINGAP])
+            pairs += diag[D_CONTACTS]
+        clock[C_CONTACTS] = 0.5 * pairs   # each pair counted by both its threads
+        clock[C_CONTACTS_MAX] = max(clock[C_CONTACTS_MAX], clock[C_CONTACTS])
     return event
 
 
@@ -378,9 +445,9 @@ def _leave_substeps(models, states, running, clock):
 
 @njit(cache=True, error_model="numpy")
 def advance_interacting_threads(t_stop, max_steps, models, states, works, running, clock, freeze,
-                                status):
-    """Grid steps of the running threads, all on the same step and with the other threads'
-    flows exchanged before each, until ``t >= t_stop`` (within dt/2), ``max_steps`` steps,
+                                status, interacting):
+    """Grid steps of the running threads, all on the same step (``interacting``: with the
+    other threads' flows exchanged before each; with contact: their contacts), until ``t >= t_stop`` (within dt/2), ``max_steps`` steps,
     a depletion or a failure.
 
     Near a depletion every thread takes the grid step as SUBSTEPS steps together
@@ -400,10 +467,10 @@ def advance_interacting_threads(t_stop, max_steps, models, states, works, runnin
         depleted = False
         failed = -1
         for _ in range(substeps):
-            failed = solve_all(models, states, works, running, status, True, clock)
+            failed = solve_all(models, states, works, running, status, interacting, clock)
             if failed >= 0:
                 break
-            if commit_all(models, states, works, running, status, True):
+            if commit_all(models, states, works, running, status, interacting, clock):
                 depleted = True
                 if freeze != 0:
                     # a thread stops at its depletion, within the grid step: it no longer
