@@ -1,7 +1,8 @@
 """Studies under faults: a full or read-only disk is one line and exit status 5, as for a
 run; a worker process that dies does not end an ``--jobs`` ensemble or sweep (its tasks
-run again in a new pool); SIGTERM to the driver keeps the finished members, stops the
-workers at once and says how to resume; workers whose driver was killed exit."""
+run again in a new pool); SIGTERM or SIGINT (Ctrl-C, to the process group) to the driver
+keeps the finished members, stops the workers at once and says how to resume in one line;
+workers whose driver was killed exit."""
 from __future__ import annotations
 
 import contextlib
@@ -150,12 +151,15 @@ def _alive(pid: int) -> bool:
     return state not in ("Z", "X")
 
 
-def _start_ensemble(tmp_path: Path, out: Path):
-    cmd = [sys.executable, "-m", "filament.cli", "ensemble", str(ENSEMBLE), "--members", "40",
+def _start_ensemble(tmp_path: Path, out: Path, members: int = 40):
+    """An ``--jobs 2`` ensemble in a session of its own (a signal to its process group
+    reaches the driver and its workers, as Ctrl-C in a terminal does), once it has
+    recorded 3 members."""
+    cmd = [sys.executable, "-m", "filament.cli", "ensemble", str(ENSEMBLE), "--members", str(members),
            "--seed", "4", "--out", str(out), "--batch", "1", "--model", "filament", "--jobs", "2",
            "--quiet"]
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, start_new_session=True)
     log = out / "members.jsonl"
     deadline = time.monotonic() + 180
     while time.monotonic() < deadline and proc.poll() is None:
@@ -203,6 +207,67 @@ def test_sigterm_to_an_ensemble_driver_keeps_members_and_stops_workers(tmp_path)
     assert main(cmd[3:] + ["--resume"]) == 0
     members = [json.loads(x)["member"] for x in (out / "members.jsonl").read_text().splitlines()]
     assert sorted(members) == list(range(40)) and before >= 3
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs /proc")
+@pytest.mark.parametrize("to", ["group", "driver"])
+def test_sigint_to_an_ensemble_keeps_members_and_resume_finishes_it(tmp_path, to):
+    """SIGINT to the process group (Ctrl-C in a terminal) or to the driver alone, once 3
+    of 12 members are recorded: exit 130 with one line (no worker prints a traceback)
+    naming the kept record and --resume; the workers are gone; the members recorded are
+    the uninterrupted run's, and --resume runs only the others, to the uninterrupted
+    table."""
+    ref = tmp_path / "ref"
+    out = tmp_path / "e"
+    cmd, proc = _start_ensemble(tmp_path, out, members=12)
+    workers = _children(proc.pid)
+    try:
+        if to == "group":
+            os.killpg(proc.pid, signal.SIGINT)
+        else:
+            proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode == 130, err
+        assert err.count("\n") == 1 and "Traceback" not in err, err
+        assert err.startswith("stopped by SIGINT: ") and "--resume" in err and "members.jsonl" in err, err
+        assert _gone_within(workers, 10), [p for p in workers if _alive(p)]
+    finally:
+        _clean_up(proc, workers)
+    kept = _members(out)
+    assert 3 <= len(kept) < 12, len(kept)
+    assert not (out / "ensemble.csv").exists()
+    assert main([str(ref) if a == str(out) else a for a in cmd[3:]]) == 0
+    whole = _members(ref)
+    assert all(kept[m] == whole[m] for m in kept)
+    assert main(cmd[3:] + ["--resume"]) == 0
+    lines = (out / "members.jsonl").read_text().splitlines()
+    assert sorted(json.loads(x)["member"] for x in lines) == list(range(12))   # nobody twice
+    assert _members(out) == whole and _table(out) == _table(ref)
+    assert json.loads((out / "ensemble.json").read_text())["run"]["members_run"] == 12 - len(kept)
+
+
+def test_ctrl_c_in_a_serial_ensemble_says_what_was_kept(tmp_path, capsys, monkeypatch):
+    """Ctrl-C while members run in the driver itself: exit 130, the same one line as for
+    ``--jobs`` (members kept, --resume), and --resume runs the rest."""
+    import filament.studies.ensemble as ens
+
+    real, calls = ens.run_batch, []
+
+    def interrupted_at_the_third(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(ens, "run_batch", interrupted_at_the_third)
+    argv = STUDIES["ensemble"] + ["--out", tmp_path / "e", "--batch", "1", "--jobs", "1"]
+    code, err = run(capsys, argv)
+    assert code == 130 and err.count("\n") == 1, err
+    assert err.startswith("stopped by SIGINT: 2 of 4 members finished") and "--resume" in err, err
+    monkeypatch.setattr(ens, "run_batch", real)
+    assert run(capsys, argv + ["--resume"])[0] == 0
+    members = [json.loads(x)["member"] for x in (tmp_path / "e" / "members.jsonl").read_text().splitlines()]
+    assert members == [0, 1, 2, 3]
 
 
 @pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs /proc")

@@ -581,16 +581,16 @@ def _run_members(scene: Scene, spec: EnsembleSpec, out: Path, model: str, settin
             os.fsync(log.fileno())
         bar.update(len(done))
 
-    if model == "filament" and pending and (workers > 1 or scheduler is not None):
-        # compiled once here: the workers then load the kernels from numba's cache instead
-        # of each compiling them at the same time (a worker compiles at most once either
-        # way: it runs all its batches in one process)
-        from ..warmup import warm_up
-
-        first = with_settings(scene, dict(pending[0][1], model=model))
-        bar.warm_up(lambda: warm_up(first))
     client = cluster = None
     try:
+        if model == "filament" and pending and (workers > 1 or scheduler is not None):
+            # compiled once here: the workers then load the kernels from numba's cache
+            # instead of each compiling them at the same time (a worker compiles at most
+            # once either way: it runs all its batches in one process)
+            from ..warmup import warm_up
+
+            first = with_settings(scene, dict(pending[0][1], model=model))
+            bar.warm_up(lambda: warm_up(first))
         tasks = _batches(pending, workers, batch)
         if scheduler is not None:
             from dask.distributed import as_completed as dask_completed
@@ -609,11 +609,14 @@ def _run_members(scene: Scene, spec: EnsembleSpec, out: Path, model: str, settin
 
             run_in_processes(run_batch, [(scene, model, times, t, frames_root) for t in tasks],
                              workers, lambda i, rows: record(rows), what="batches of members")
-    except StudyInterrupted as exc:
-        exc.message = (f"stopped by {signal.Signals(exc.signum).name}: {len(done)} of "
-                       f"{spec.members} members finished, kept in {str(out / 'members.jsonl')!r}; "
-                       "continue with the same command and --resume")
-        raise
+    except (StudyInterrupted, KeyboardInterrupt) as exc:
+        # Ctrl-C in this process (members run here or on Dask) as a signal to a pool's driver
+        signum = exc.signum if isinstance(exc, StudyInterrupted) else signal.SIGINT
+        stopped = StudyInterrupted(signum, None)
+        stopped.message = (f"stopped by {signal.Signals(signum).name}: {len(done)} of "
+                           f"{spec.members} members finished, kept in {str(out / 'members.jsonl')!r}; "
+                           "continue with the same command and --resume")
+        raise stopped from None
     except WorkersDied as exc:
         raise WorkersDied(f"{exc} in {str(out / 'members.jsonl')!r} ({len(done)} of {spec.members} "
                           "members); continue with the same command and --resume") from None

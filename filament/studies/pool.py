@@ -9,7 +9,10 @@ executor it makes three promises:
   :data:`POOL_RESTARTS` times; then :class:`WorkersDied` (one line, exit 1);
 * SIGTERM to the driver is handled like Ctrl-C: the results that arrived are kept, the
   workers are terminated at once rather than awaited, and :class:`StudyInterrupted`
-  says so (exit 128 + the signal);
+  says so (exit 128 + the signal).  The workers ignore SIGINT (Ctrl-C in a terminal
+  reaches the whole process group: the driver alone decides) and die quietly of SIGTERM;
+  they are started with both signals blocked, so that none arrives before they have
+  set this up;
 * a worker whose driver is gone (killed with SIGKILL) exits within
   :data:`ORPHAN_POLL_S` seconds instead of running on, then blocking forever.
 """
@@ -39,6 +42,31 @@ class WorkersDied(RuntimeError):
 
 class StudyInterrupted(RunInterrupted):
     """SIGINT or SIGTERM stopped a study; ``message`` says what was kept."""
+
+
+#: the signals a worker leaves to its driver (SIGINT) or dies of quietly (SIGTERM)
+_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+def _start_worker(parent: int) -> None:
+    """A worker's initializer: SIGINT ignored, SIGTERM at its default (the handlers a
+    forked worker inherits from its driver would print a traceback), then both unblocked
+    (the driver blocked them while it started the worker); exit when the driver is gone."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)
+    _watch_parent(parent)
+
+
+@contextlib.contextmanager
+def _signals_blocked():
+    """SIGINT and SIGTERM held back while it lasts (a worker forked meanwhile starts with
+    them blocked); one that came meanwhile is delivered at its end."""
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _watch_parent(parent: int) -> None:
@@ -92,10 +120,12 @@ def run_in_processes(fn: Callable, tasks: Sequence[tuple], jobs: int,
     restarts = 0
     with _sigterm_as_interrupt() as received:
         while pending:
-            pool = ProcessPoolExecutor(max_workers=jobs, initializer=_watch_parent,
+            pool = ProcessPoolExecutor(max_workers=jobs, initializer=_start_worker,
                                        initargs=(os.getpid(),))
+            futs = {}
             try:
-                futs = {pool.submit(fn, *args): i for i, args in pending.items()}
+                with _signals_blocked():    # the workers are forked as the tasks are submitted
+                    futs = {pool.submit(fn, *args): i for i, args in pending.items()}
                 waiting = set(futs)
                 while waiting:
                     done, waiting = wait(waiting, return_when=FIRST_COMPLETED)
