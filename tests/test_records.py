@@ -317,6 +317,93 @@ def test_an_xdmf_run_on_a_small_tmpfs(tmp_path, capsys, size):
     assert [t for _, _, t in stored_frames(roomy)] == [t for _, _, t in stored_frames(ref)]
 
 
+def _straddling_series(run: Path, n: int = 2000) -> bytes:
+    """An XDMF series of 3 frames of ``n`` points (t = 0, 0.5, 1 s) whose frames 1 and 2
+    are in one file, frames/frames-000001.h5, which a resume from t = 0.5 s copies (its
+    frame 1 into a new file); returns that file's bytes."""
+    from filament.output.series import open_frame_series
+    from filament.output.vtk_synthetic import synthetic_frame
+
+    series = open_frame_series(run, "xdmf", fsync=False)
+    for t in (0.0, 0.5, 1.0):
+        pts, pd, sk, fd = synthetic_frame(n, t)
+        series.write(t, pts, pd, skeins=sk, field_data=fd)
+        if t == 0.0:
+            series._index_at = 10 ** 9      # frames 1 and 2 in one file
+    series.close()
+    assert sorted(p.name for p in (run / "frames").iterdir()) == ["frames-000000.h5", "frames-000001.h5"]
+    return (run / "frames" / "frames-000001.h5").read_bytes()
+
+
+def _frame_files(run: Path) -> list[str]:
+    return sorted(p.name for p in (run / "frames").iterdir())
+
+
+def test_an_xdmf_resume_copies_a_file_only_with_room_for_its_frames(tmp_path, monkeypatch):
+    """The copy a resume makes of a frame file that holds frames on both sides of its
+    time is under the free-space check of every frame write: a disk with room for
+    HDF5's metadata but not for 4 times the frame copied stops the resume with ENOSPC
+    naming the file before HDF5 writes the frame, the file copied from unchanged and no
+    copy left; with room, the resume keeps frames 0 and 1."""
+    import types
+
+    from filament.output import xdmf
+    from filament.output.series import open_frame_series
+
+    run = tmp_path / "run"
+    cut = _straddling_series(run)
+    real = os.statvfs
+    nearly_full = types.SimpleNamespace(f_blocks=1 << 30, f_frsize=1, f_bavail=xdmf._ROOM + (64 << 10))
+    monkeypatch.setattr(os, "statvfs", lambda p: nearly_full if str(p).startswith(str(run)) else real(p))
+    with pytest.raises(OSError) as got:
+        open_frame_series(run, "xdmf", resume_at=0.5, fsync=False)
+    assert got.value.errno == errno.ENOSPC, got.value
+    assert got.value.filename == str(run / "frames" / "frames-000001.h5"), got.value
+    assert _frame_files(run) == ["frames-000000.h5", "frames-000001.h5"]     # no copy left
+    assert (run / "frames" / "frames-000001.h5").read_bytes() == cut
+    monkeypatch.setattr(os, "statvfs", real)
+    open_frame_series(run, "xdmf", resume_at=0.5, fsync=False).close()
+    assert [t for _, _, t in xdmf.stored_frames(run)] == [0.0, 0.5]
+
+
+RESUME_CHILD = """
+import json, sys
+from filament.output.series import open_frame_series
+try:
+    open_frame_series(sys.argv[1], "xdmf", resume_at=0.5, fsync=False).close()
+except OSError as exc:
+    print(json.dumps([exc.errno, exc.filename]))
+else:
+    print(json.dumps(None))
+"""
+
+
+@pytest.mark.skipif(not _can_mount(), reason="mounting a tmpfs needs root")
+def test_an_xdmf_resume_copy_on_a_full_tmpfs(tmp_path):
+    """A real full disk (a tmpfs filled but 32 kB) under the resume's copy of a frame file
+    that straddles its time, in a subprocess so that a crash shows: ENOSPC naming the
+    file, the file copied from unchanged, no copy left."""
+    mnt = tmp_path / "mnt"
+    mnt.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(mnt)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("mount refused")
+    try:
+        run = mnt / "run"
+        cut = _straddling_series(run)
+        st = os.statvfs(mnt)
+        (mnt / "filler").write_bytes(bytes(st.f_bavail * st.f_frsize - (32 << 10)))
+        p = subprocess.run([sys.executable, "-c", RESUME_CHILD, str(run)], capture_output=True, text=True,
+                           env=dict(os.environ, PYTHONPATH=str(REPO)), timeout=300)
+        assert p.returncode == 0 and "Traceback" not in p.stderr, (p.returncode, p.stderr[-3000:])
+        code, name = json.loads(p.stdout)
+        assert code == errno.ENOSPC and name == str(run / "frames" / "frames-000001.h5"), p.stdout
+        assert _frame_files(run) == ["frames-000000.h5", "frames-000001.h5"]
+        assert (run / "frames" / "frames-000001.h5").read_bytes() == cut
+    finally:
+        subprocess.run(["umount", str(mnt)], check=False)
+
+
 def test_two_runs_started_into_one_folder(tmp_path):
     """The second of two concurrent `filament run`s into one folder: exit 2, one line naming
     the first one's pid and host; the first finishes normally."""

@@ -56,8 +56,10 @@ A full disk: HDF5 crashes the process (a segfault as it closes the file) once on
 own writes fails, so each write first checks the disk's free space (4 times the frame's
 arrays plus 256 kB) and raises ENOSPC, naming the file, before HDF5 meets the full disk;
 the file being written, whose frames are all later than the last checkpoint, is then
-removed.  An h5py write error that still comes (the disk filled by another process in
-between) is raised as an OSError with its errno where HDF5 names one.
+removed.  A resume's copy of a file that holds frames on both sides of ``t0`` checks
+each frame it copies alike; the copy is then removed and the file copied from stays.  An
+h5py write error that still comes (the disk filled by another process in between) is
+raised as an OSError with its errno where HDF5 names one.
 
 The single-file layout, every frame in one ``frames.h5`` next to the index, which a kill
 can damage, is still read: :func:`frame_files` gives it, and a resume copies its frames
@@ -103,6 +105,18 @@ _OWN_INDEX = "index"
 _ROOM = 256 << 10
 #: what h5py raises on a damaged file
 _H5_ERRORS = (OSError, KeyError, RuntimeError, ValueError)
+
+
+#: the errors of a write that say the disk or the folder refused it, not the data read
+_DISK_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EACCES, errno.EPERM)
+
+
+class _CopyFailed(Exception):
+    """A resume could not write its copy of a frame file; ``error`` is the OSError."""
+
+    def __init__(self, error: OSError):
+        super().__init__(str(error))
+        self.error = error
 
 
 def _file_name(first: int) -> str:
@@ -388,7 +402,7 @@ class XdmfFrameSeries:
         try:
             yield
         except (OSError, RuntimeError) as exc:
-            err = _as_os_error(exc, self._tmp or self.frames_path)
+            err = _as_os_error(exc, self._writing_name())
             if err is None:
                 raise
             self._abandon()
@@ -405,7 +419,12 @@ class XdmfFrameSeries:
         except (OSError, AttributeError):
             return
         if st.f_blocks and st.f_bavail * st.f_frsize < _ROOM + 4 * nbytes:   # (0: not reported)
-            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self._tmp or self.frames_path))
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self._writing_name()))
+
+    def _writing_name(self) -> Path:
+        """The file being written, or the next one, by the name it gets once closed (the
+        file a message about a failed write names)."""
+        return self.frames_path / _file_name(self._first if self._h5 is not None else len(self.times))
 
     def _abandon(self) -> None:
         """Close the file being written as well as HDF5 still can, and remove it."""
@@ -478,6 +497,8 @@ class XdmfFrameSeries:
             try:
                 with h5py.File(path, "r") as src:
                     cut = self._take(src, path, t_keep, as_is=path != legacy)
+            except _CopyFailed as exc:   # the disk, not the file read: exit 5 naming the file
+                raise exc.error from None
             except _H5_ERRORS as exc:
                 self._close_file_unfinished()
                 raise self._unreadable(path, exc) from None
@@ -510,23 +531,41 @@ class XdmfFrameSeries:
             self._frames.extend(fragments)
             self.times.extend(t for _, t in kept)
             return False
-        if kept:    # the frames up to t_keep into a new file, renumbered from `first`
-            self._open()
-            for i, (k, t) in enumerate(kept):
-                key = f"{first + i:06d}"
-                frame = {"key": key, "t": t}
-                for part in _PARTS:
-                    if part in src and k in src[part]:
-                        src.copy(src[part][k], self._h5.require_group(part), name=key)
-                        frame[part] = self._fragment_from(self._h5, part, key, self._rel(first), own=True)
-                self._frames.append(frame)
-                self.times.append(t)
+        # the frames up to t_keep into a new file, renumbered from `first`, each after the
+        # free-space check of a frame write (HDF5 must not meet a full disk here either)
+        for i, (k, t) in enumerate(kept):
+            key = f"{first + i:06d}"
+            frame = {"key": key, "t": t}
+            groups = [(part, src[part][k]) for part in _PARTS if part in src and k in src[part]]
+            with self._copying():
+                self._need_room(sum(getattr(ds, "nbytes", 0) for _, g in groups for ds in g.values()))
+                if self._h5 is None:
+                    self._open()
+                for part, g in groups:
+                    src.copy(g, self._h5.require_group(part), name=key)
+                    frame[part] = self._fragment_from(self._h5, part, key, self._rel(first), own=True)
+            self._frames.append(frame)
+            self.times.append(t)
             # not /topology: the segments of each point count are made anew (above), so
             # none a kill left unfinished in a file of the single-file layout is used again
-        self._close_file()      # (this replaces `path` when it has the new file's name)
+        with self._copying():
+            self._close_file()      # (this replaces `path` when it has the new file's name)
         if path.name != _file_name(first) or not kept:
             path.unlink(missing_ok=True)    # only now: until the copy is closed, `path` holds its frames
         return True
+
+    @contextlib.contextmanager
+    def _copying(self):
+        """A write of a resume's copy that fails for want of room or permission: the file
+        being written is dropped (:meth:`_writing`) and the error comes out as
+        :class:`_CopyFailed`, apart from the errors of reading the file copied from."""
+        try:
+            with self._writing():
+                yield
+        except OSError as exc:
+            if exc.errno in _DISK_ERRNOS:
+                raise _CopyFailed(exc) from exc
+            raise
 
     def _close_file_unfinished(self) -> None:
         """Drop the file being written (a resume that stops)."""
