@@ -10,6 +10,7 @@ import csv
 import errno
 import json
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -186,26 +187,49 @@ def test_no_valid_checkpoint_is_one_line_exit_2(reference, tmp_path, capsys):
 
 
 # ---- a full disk -------------------------------------------------------------------------
+class _FullFile:
+    """An open file on a full disk: ``write`` raises ENOSPC without a file name, as a
+    real ``write()`` does."""
+
+    def __init__(self, fh):
+        self.fh = fh
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.fh.close()
+
+    def write(self, data):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    def __getattr__(self, name):
+        return getattr(self.fh, name)
+
+
 def test_disk_full_while_writing_a_frame(reference, tmp_path, capsys, monkeypatch):
-    """ENOSPC from the frame writer after 12 frames: one line, exit 5, the rows so far in
-    history.csv, an io_error summary; --resume once 'space is freed' ends as the reference."""
+    """ENOSPC from the write of the 13th frame's thread file: one line naming that file,
+    exit 5, the rows so far in history.csv, an io_error summary; --resume once 'space is
+    freed' ends as the reference."""
     from filament.output import vtk
 
-    real = vtk.FrameSeries.write
     calls = {"n": 0}
 
-    def full_disk(self, *a, **k):
-        calls["n"] += 1
-        if calls["n"] > 12:
-            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-        return real(self, *a, **k)
+    def full_disk(path, mode="r", *a, **k):
+        fh = open(path, mode, *a, **k)
+        if "w" in mode and Path(path).name.startswith(".thread_"):
+            calls["n"] += 1
+            if calls["n"] > 12:
+                return _FullFile(fh)
+        return fh
 
-    monkeypatch.setattr(vtk.FrameSeries, "write", full_disk)
+    monkeypatch.setattr(vtk, "open", full_disk, raising=False)   # vtk's own open() only
     d = tmp_path / "full"
     code, out, err = run(capsys, SCENE, "--out", d, *SMALL)
     assert code == 5 and out == ""
     assert err.count("\n") == 1 and "Traceback" not in err
-    assert err.startswith("error: could not write frames (No space left on device) in ")
+    assert err.startswith("error: could not write frames/thread_000012.vtp (No space left on device) in "), err
+    assert not [q for q in d.rglob("*") if ".tmp" in q.name]
     assert "at simulated time t = 0.06 s" in err
     assert "last checkpoint: checkpoint_0000000080.npz (t = 0.04 s)" in err and "--resume" in err
     s = summary(d)
@@ -214,7 +238,7 @@ def test_disk_full_while_writing_a_frame(reference, tmp_path, capsys, monkeypatc
     assert len(rows) - 1 == 13 and float(rows[-1][0]) == pytest.approx(0.06)  # t = 0 ... 0.06
     assert rows == history(reference)[:len(rows)]
 
-    monkeypatch.setattr(vtk.FrameSeries, "write", real)
+    monkeypatch.delattr(vtk, "open")
     code, _, err = run(capsys, d / "scene.toml", "--out", d, "--resume", "--quiet")
     assert code == 0, err
     a, b = summary(reference), summary(d)
@@ -225,13 +249,15 @@ def test_disk_full_while_writing_a_frame(reference, tmp_path, capsys, monkeypatc
 def test_disk_full_in_the_reduced_model(tmp_path, capsys, monkeypatch):
     from filament.output import records
 
-    def full(self, row):
-        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    def full_disk(path, mode="r", *a, **k):
+        fh = open(path, mode, *a, **k)
+        return _FullFile(fh) if "w" in mode and Path(path).name == "history.csv" else fh
 
-    monkeypatch.setattr(records.HistoryWriter, "write", full)
+    monkeypatch.setattr(records, "open", full_disk, raising=False)   # records' own open() only
     code, out, err = run(capsys, SCENE, "--out", tmp_path / "r", "--quiet")
     assert code == 5 and err.count("\n") == 1
-    assert err.startswith("error: could not write ") and "last checkpoint: none" in err
+    assert err.startswith("error: could not write history.csv (No space left on device) in "), err
+    assert "last checkpoint: none" in err
     assert summary(tmp_path / "r")["status"] == "io_error"
 
 
@@ -251,6 +277,7 @@ def test_disk_full_on_a_small_tmpfs(reference, tmp_path, capsys):
         d = mnt / "run"
         code, out, err = run(capsys, SCENE, "--out", d, *SMALL)
         assert code == 5 and err.count("\n") == 1 and "No space left on device" in err, err
+        assert re.match(r"error: could not write [^ ]+\.(vtp|pvd|npz|csv|json) \(", err), err   # a file
         rows = history(d)
         assert len(rows) > 2 and rows == history(reference)[:len(rows)]
         assert "last checkpoint: checkpoint_" in err
@@ -292,7 +319,9 @@ def test_an_xdmf_run_on_a_small_tmpfs(tmp_path, capsys, size):
                            text=True, timeout=300)
         err = p.stderr
         assert p.returncode == 5 and err.count("\n") == 1 and "Traceback" not in err, (p.returncode, err)
-        assert err.startswith("error: could not write frames") and "No space left on device" in err, err
+        # names the file: a frame file or the index
+        assert re.match(r"error: could not write (frames/frames-\d{6}\.h5|frames\.xdmf) "
+                        r"\(No space left on device\) in ", err), err
         assert not [q for q in d.rglob("*") if ".tmp" in q.name]
         s = summary(d)
         assert s["status"] == "io_error" and s["exit_status"] == 5

@@ -10,6 +10,7 @@ import csv
 import errno
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -54,7 +55,8 @@ def test_a_full_disk_is_one_line_and_exit_5(tmp_path, capsys, monkeypatch, study
     code, err = run(capsys, STUDIES[study] + ["--out", tmp_path / "out"])
     assert code == 5, err
     assert err.count("\n") == 1 and "Traceback" not in err, err
-    assert "No space left on device" in err and "out/" in err, err   # names the file
+    # names the file: the marker, the spec, the record of members or the result table
+    assert re.match(rf"error: {re.escape(str(tmp_path / 'out'))}/[^/ ]+: No space left on device;", err), err
 
 
 @pytest.mark.parametrize("study", sorted(STUDIES))

@@ -40,17 +40,15 @@ def save_checkpoint(folder: Path, state: dict, meta: dict, keep: int = 2) -> Pat
     path = folder / f"{_PREFIX}{steps:010d}.npz"
     tmp = folder / f".{path.name}.tmp{os.getpid()}"
     meta = dict(meta, sha256=_digest(state))
+    from .records import named_io
+
     try:
-        with open(tmp, "wb") as fh:
-            try:
+        with named_io(path, tmp):     # a failure names the checkpoint, not its temporary name
+            with open(tmp, "wb") as fh:
                 np.savez(fh, __meta__=np.array(json.dumps(meta)), **state)
                 fh.flush()
                 os.fsync(fh.fileno())
-            except OSError as exc:
-                if exc.filename is None:
-                    raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
-                raise
-        os.replace(tmp, path)
+            os.replace(tmp, path)
     except OSError:
         with contextlib.suppress(OSError):
             tmp.unlink()

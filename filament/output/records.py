@@ -77,13 +77,16 @@ class RunIOError(Exception):
 
 
 @contextlib.contextmanager
-def named_io(path):
-    """Re-raise an ``OSError`` without a file name as one naming ``path``
-    (a failed ``write()`` on an open file does not say which file it was)."""
+def named_io(path, *aliases):
+    """Re-raise an ``OSError`` without a file name, or naming one of ``aliases`` (the
+    temporary name ``path`` is written under), as one naming ``path`` (a failed
+    ``write()`` on an open file does not say which file it was)."""
     try:
         yield
     except OSError as exc:
-        if exc.filename is None and not isinstance(exc, BlockingIOError):
+        if isinstance(exc, BlockingIOError):
+            raise
+        if exc.filename is None or str(exc.filename) in {str(a) for a in aliases}:
             raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
         raise
 
@@ -92,11 +95,12 @@ def write_text_atomic(path: Path, text: str) -> None:
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     try:
-        with named_io(path), open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        with named_io(path, tmp):
+            with open(tmp, "w", encoding="utf-8") as fh:
+                fh.write(text)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
     except OSError:
         with contextlib.suppress(OSError):
             tmp.unlink()

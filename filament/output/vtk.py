@@ -60,16 +60,20 @@ _RESUME_RTOL, _RESUME_ATOL = 1e-9, 1e-15
 
 # ---------------------------------------------------------------------------- files
 def _atomic_write_bytes(path: Path, chunks: Sequence[bytes], fsync: bool = True) -> None:
-    """Write ``chunks`` to ``path`` so that ``path`` is either the old or the whole new file."""
+    """Write ``chunks`` to ``path`` so that ``path`` is either the old or the whole new
+    file; a failure is an OSError naming ``path`` (not its temporary name)."""
+    from .records import named_io
+
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     try:
-        with open(tmp, "wb") as fh:
-            for c in chunks:
-                fh.write(c)
-            fh.flush()
-            if fsync:
-                os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        with named_io(path, tmp):
+            with open(tmp, "wb") as fh:
+                for c in chunks:
+                    fh.write(c)
+                fh.flush()
+                if fsync:
+                    os.fsync(fh.fileno())
+            os.replace(tmp, path)
     except OSError:
         tmp.unlink(missing_ok=True)   # a full disk gets its space back
         raise

@@ -145,7 +145,7 @@ def _as_os_error(exc: Exception, path: Path) -> OSError | None:
     disk) as an OSError without errno or as a RuntimeError, naming the errno in its text."""
     m = _H5_ERRNO.search(str(exc))
     if isinstance(exc, OSError) and exc.errno is not None:
-        return exc if exc.filename else OSError(exc.errno, exc.strerror or str(exc), str(path))
+        return OSError(exc.errno, exc.strerror or str(exc), str(path))   # not a temporary name
     if m is None:
         return OSError(errno.EIO, str(exc), str(path)) if isinstance(exc, OSError) else None
     n = int(m.group(1))
