@@ -2,7 +2,7 @@
 run; a worker process that dies does not end an ``--jobs`` ensemble or sweep (its tasks
 run again in a new pool); SIGTERM or SIGINT (Ctrl-C, to the process group) to the driver
 keeps the finished members, stops the workers at once and says how to resume in one line;
-workers whose driver was killed exit."""
+workers whose driver was killed exit; a Dask worker killed mid-ensemble loses nothing."""
 from __future__ import annotations
 
 import contextlib
@@ -342,6 +342,81 @@ def test_an_ensemble_driver_killed_at_three_moments_resumes_to_the_uninterrupted
         assert _members(out) == whole, after
         assert _table(out) == table, after
         assert json.loads((out / "ensemble.json").read_text())["run"]["members_run"] == 12 - len(kept)
+
+
+def _spawned_by(pid: int) -> list[int]:
+    """The processes ``pid`` started with multiprocessing's spawn (a Dask nanny's workers;
+    not its resource tracker), found by their parent in /proc (a nanny starts them from
+    a thread of its own, so they are not in the main thread's list of children)."""
+    found = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            if ppid == pid and b"spawn_main" in (d / "cmdline").read_bytes():
+                found.append(int(d.name))
+        except (OSError, IndexError, ValueError):
+            continue
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs /proc")
+@pytest.mark.parametrize("retries", ["allowed", "none"])
+def test_a_dask_worker_killed_mid_ensemble_loses_no_member(tmp_path, retries):
+    """SIGKILL of one of the two worker processes of ``--scheduler local`` once 2 of 40
+    members are recorded.  With the scheduler's retries (its default): the ensemble
+    finishes (exit 0), each member recorded once, every member's record and the table
+    those of a serial run.  With none (``allowed-failures = 0``, so the scheduler gives
+    up the batches the worker held): the other batches still finish and are kept, the
+    last line says so and how to resume (exit 1, no traceback of the driver), and
+    --resume gives the serial run's table."""
+    pytest.importorskip("dask.distributed")
+    argv = ["ensemble", str(ENSEMBLE), "--members", "40", "--seed", "4", "--batch", "1",
+            "--model", "filament", "--quiet"]
+    out = tmp_path / "dask"
+    env = dict(os.environ)
+    if retries == "none":
+        env["DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES"] = "0"
+    proc = subprocess.Popen([sys.executable, "-m", "filament.cli", *argv, "--scheduler", "local",
+                             "--jobs", "2", "--out", str(out)], cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True, env=env)
+    log = out / "members.jsonl"
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 180
+        while proc.poll() is None and time.monotonic() < deadline:
+            workers = _spawned_by(proc.pid)
+            if len(workers) == 2 and log.is_file() and len(log.read_text().splitlines()) >= 2:
+                break
+            time.sleep(0.02)
+        if proc.poll() is not None or len(workers) != 2:
+            pytest.skip("the ensemble ended (or never started two workers) before a worker could be killed")
+        os.kill(workers[0], signal.SIGKILL)
+        recorded_at_kill = len(log.read_text().splitlines())
+        _, err = proc.communicate(timeout=180)
+    finally:
+        _clean_up(proc, workers)
+    print(f"members recorded when the worker was killed: {recorded_at_kill} of 40")
+    assert recorded_at_kill < 40
+    assert not _alive(workers[0])
+    ref = tmp_path / "serial"
+    assert main([*argv, "--out", str(ref)]) == 0
+    whole = _members(ref)
+    if retries == "none":
+        last = err.splitlines()[-1]
+        assert proc.returncode == 1, err
+        assert last.startswith("error: Dask workers died each time they ran ") and "--resume" in last, err
+        assert "KilledWorker" not in err, err
+        kept = _members(out)
+        assert recorded_at_kill <= len(kept) < 40 and all(kept[m] == whole[m] for m in kept)
+        assert main([*argv, "--out", str(out), "--resume"]) == 0
+    else:
+        assert proc.returncode == 0, err
+    members = [json.loads(x)["member"] for x in log.read_text().splitlines()]
+    assert sorted(members) == list(range(40))       # nobody lost, nobody recorded twice
+    assert _members(out) == whole
+    assert _table(out) == _table(ref)
 
 
 def test_a_full_disk_under_ensemble_frames_is_not_a_member_result(tmp_path, capsys, monkeypatch):

@@ -593,14 +593,27 @@ def _run_members(scene: Scene, spec: EnsembleSpec, out: Path, model: str, settin
             bar.warm_up(lambda: warm_up(first))
         tasks = _batches(pending, workers, batch)
         if scheduler is not None:
+            from dask.distributed import KilledWorker
             from dask.distributed import as_completed as dask_completed
 
             client, cluster = _dask_client(scheduler, workers)
             remote_scene = client.scatter(scene, broadcast=True)
             futs = [client.submit(run_batch, remote_scene, model, times, t, frames_root, pure=False)
                     for t in tasks]
+            # a worker that dies has its batches run again elsewhere (the scheduler's
+            # allowed-failures); a batch the scheduler gave up on does not stop the others
+            lost = 0
             for f in dask_completed(futs):
-                record(f.result())
+                try:
+                    rows = f.result()
+                except KilledWorker:
+                    lost += 1
+                    continue
+                record(rows)
+            if lost:
+                raise WorkersDied(f"Dask workers died each time they ran {lost} batch"
+                                  f"{'es' if lost > 1 else ''} of members (as often as the scheduler "
+                                  "allows); the finished ones are kept")
         elif workers == 1:
             for t in tasks:
                 record(run_batch(scene, model, times, t, frames_root))
