@@ -10,6 +10,7 @@ import csv
 import errno
 import json
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -186,26 +187,49 @@ def test_no_valid_checkpoint_is_one_line_exit_2(reference, tmp_path, capsys):
 
 
 # ---- a full disk -------------------------------------------------------------------------
+class _FullFile:
+    """An open file on a full disk: ``write`` raises ENOSPC without a file name, as a
+    real ``write()`` does."""
+
+    def __init__(self, fh):
+        self.fh = fh
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.fh.close()
+
+    def write(self, data):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    def __getattr__(self, name):
+        return getattr(self.fh, name)
+
+
 def test_disk_full_while_writing_a_frame(reference, tmp_path, capsys, monkeypatch):
-    """ENOSPC from the frame writer after 12 frames: one line, exit 5, the rows so far in
-    history.csv, an io_error summary; --resume once 'space is freed' ends as the reference."""
+    """ENOSPC from the write of the 13th frame's thread file: one line naming that file,
+    exit 5, the rows so far in history.csv, an io_error summary; --resume once 'space is
+    freed' ends as the reference."""
     from filament.output import vtk
 
-    real = vtk.FrameSeries.write
     calls = {"n": 0}
 
-    def full_disk(self, *a, **k):
-        calls["n"] += 1
-        if calls["n"] > 12:
-            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-        return real(self, *a, **k)
+    def full_disk(path, mode="r", *a, **k):
+        fh = open(path, mode, *a, **k)
+        if "w" in mode and Path(path).name.startswith(".thread_"):
+            calls["n"] += 1
+            if calls["n"] > 12:
+                return _FullFile(fh)
+        return fh
 
-    monkeypatch.setattr(vtk.FrameSeries, "write", full_disk)
+    monkeypatch.setattr(vtk, "open", full_disk, raising=False)   # vtk's own open() only
     d = tmp_path / "full"
     code, out, err = run(capsys, SCENE, "--out", d, *SMALL)
     assert code == 5 and out == ""
     assert err.count("\n") == 1 and "Traceback" not in err
-    assert err.startswith("error: could not write frames (No space left on device) in ")
+    assert err.startswith("error: could not write frames/thread_000012.vtp (No space left on device) in "), err
+    assert not [q for q in d.rglob("*") if ".tmp" in q.name]
     assert "at simulated time t = 0.06 s" in err
     assert "last checkpoint: checkpoint_0000000080.npz (t = 0.04 s)" in err and "--resume" in err
     s = summary(d)
@@ -214,7 +238,7 @@ def test_disk_full_while_writing_a_frame(reference, tmp_path, capsys, monkeypatc
     assert len(rows) - 1 == 13 and float(rows[-1][0]) == pytest.approx(0.06)  # t = 0 ... 0.06
     assert rows == history(reference)[:len(rows)]
 
-    monkeypatch.setattr(vtk.FrameSeries, "write", real)
+    monkeypatch.delattr(vtk, "open")
     code, _, err = run(capsys, d / "scene.toml", "--out", d, "--resume", "--quiet")
     assert code == 0, err
     a, b = summary(reference), summary(d)
@@ -225,13 +249,15 @@ def test_disk_full_while_writing_a_frame(reference, tmp_path, capsys, monkeypatc
 def test_disk_full_in_the_reduced_model(tmp_path, capsys, monkeypatch):
     from filament.output import records
 
-    def full(self, row):
-        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    def full_disk(path, mode="r", *a, **k):
+        fh = open(path, mode, *a, **k)
+        return _FullFile(fh) if "w" in mode and Path(path).name == "history.csv" else fh
 
-    monkeypatch.setattr(records.HistoryWriter, "write", full)
+    monkeypatch.setattr(records, "open", full_disk, raising=False)   # records' own open() only
     code, out, err = run(capsys, SCENE, "--out", tmp_path / "r", "--quiet")
     assert code == 5 and err.count("\n") == 1
-    assert err.startswith("error: could not write ") and "last checkpoint: none" in err
+    assert err.startswith("error: could not write history.csv (No space left on device) in "), err
+    assert "last checkpoint: none" in err
     assert summary(tmp_path / "r")["status"] == "io_error"
 
 
@@ -251,6 +277,7 @@ def test_disk_full_on_a_small_tmpfs(reference, tmp_path, capsys):
         d = mnt / "run"
         code, out, err = run(capsys, SCENE, "--out", d, *SMALL)
         assert code == 5 and err.count("\n") == 1 and "No space left on device" in err, err
+        assert re.match(r"error: could not write [^ ]+\.(vtp|pvd|npz|csv|json) \(", err), err   # a file
         rows = history(d)
         assert len(rows) > 2 and rows == history(reference)[:len(rows)]
         assert "last checkpoint: checkpoint_" in err
@@ -292,7 +319,9 @@ def test_an_xdmf_run_on_a_small_tmpfs(tmp_path, capsys, size):
                            text=True, timeout=300)
         err = p.stderr
         assert p.returncode == 5 and err.count("\n") == 1 and "Traceback" not in err, (p.returncode, err)
-        assert err.startswith("error: could not write frames") and "No space left on device" in err, err
+        # names the file: a frame file or the index
+        assert re.match(r"error: could not write (frames/frames-\d{6}\.h5|frames\.xdmf) "
+                        r"\(No space left on device\) in ", err), err
         assert not [q for q in d.rglob("*") if ".tmp" in q.name]
         s = summary(d)
         assert s["status"] == "io_error" and s["exit_status"] == 5
@@ -315,6 +344,93 @@ def test_an_xdmf_run_on_a_small_tmpfs(tmp_path, capsys, size):
     assert summary(roomy)["t50"] == summary(ref)["t50"]
     assert history(roomy) == history(ref)
     assert [t for _, _, t in stored_frames(roomy)] == [t for _, _, t in stored_frames(ref)]
+
+
+def _straddling_series(run: Path, n: int = 2000) -> bytes:
+    """An XDMF series of 3 frames of ``n`` points (t = 0, 0.5, 1 s) whose frames 1 and 2
+    are in one file, frames/frames-000001.h5, which a resume from t = 0.5 s copies (its
+    frame 1 into a new file); returns that file's bytes."""
+    from filament.output.series import open_frame_series
+    from filament.output.vtk_synthetic import synthetic_frame
+
+    series = open_frame_series(run, "xdmf", fsync=False)
+    for t in (0.0, 0.5, 1.0):
+        pts, pd, sk, fd = synthetic_frame(n, t)
+        series.write(t, pts, pd, skeins=sk, field_data=fd)
+        if t == 0.0:
+            series._index_at = 10 ** 9      # frames 1 and 2 in one file
+    series.close()
+    assert sorted(p.name for p in (run / "frames").iterdir()) == ["frames-000000.h5", "frames-000001.h5"]
+    return (run / "frames" / "frames-000001.h5").read_bytes()
+
+
+def _frame_files(run: Path) -> list[str]:
+    return sorted(p.name for p in (run / "frames").iterdir())
+
+
+def test_an_xdmf_resume_copies_a_file_only_with_room_for_its_frames(tmp_path, monkeypatch):
+    """The copy a resume makes of a frame file that holds frames on both sides of its
+    time is under the free-space check of every frame write: a disk with room for
+    HDF5's metadata but not for 4 times the frame copied stops the resume with ENOSPC
+    naming the file before HDF5 writes the frame, the file copied from unchanged and no
+    copy left; with room, the resume keeps frames 0 and 1."""
+    import types
+
+    from filament.output import xdmf
+    from filament.output.series import open_frame_series
+
+    run = tmp_path / "run"
+    cut = _straddling_series(run)
+    real = os.statvfs
+    nearly_full = types.SimpleNamespace(f_blocks=1 << 30, f_frsize=1, f_bavail=xdmf._ROOM + (64 << 10))
+    monkeypatch.setattr(os, "statvfs", lambda p: nearly_full if str(p).startswith(str(run)) else real(p))
+    with pytest.raises(OSError) as got:
+        open_frame_series(run, "xdmf", resume_at=0.5, fsync=False)
+    assert got.value.errno == errno.ENOSPC, got.value
+    assert got.value.filename == str(run / "frames" / "frames-000001.h5"), got.value
+    assert _frame_files(run) == ["frames-000000.h5", "frames-000001.h5"]     # no copy left
+    assert (run / "frames" / "frames-000001.h5").read_bytes() == cut
+    monkeypatch.setattr(os, "statvfs", real)
+    open_frame_series(run, "xdmf", resume_at=0.5, fsync=False).close()
+    assert [t for _, _, t in xdmf.stored_frames(run)] == [0.0, 0.5]
+
+
+RESUME_CHILD = """
+import json, sys
+from filament.output.series import open_frame_series
+try:
+    open_frame_series(sys.argv[1], "xdmf", resume_at=0.5, fsync=False).close()
+except OSError as exc:
+    print(json.dumps([exc.errno, exc.filename]))
+else:
+    print(json.dumps(None))
+"""
+
+
+@pytest.mark.skipif(not _can_mount(), reason="mounting a tmpfs needs root")
+def test_an_xdmf_resume_copy_on_a_full_tmpfs(tmp_path):
+    """A real full disk (a tmpfs filled but 32 kB) under the resume's copy of a frame file
+    that straddles its time, in a subprocess so that a crash shows: ENOSPC naming the
+    file, the file copied from unchanged, no copy left."""
+    mnt = tmp_path / "mnt"
+    mnt.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(mnt)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("mount refused")
+    try:
+        run = mnt / "run"
+        cut = _straddling_series(run)
+        st = os.statvfs(mnt)
+        (mnt / "filler").write_bytes(bytes(st.f_bavail * st.f_frsize - (32 << 10)))
+        p = subprocess.run([sys.executable, "-c", RESUME_CHILD, str(run)], capture_output=True, text=True,
+                           env=dict(os.environ, PYTHONPATH=str(REPO)), timeout=300)
+        assert p.returncode == 0 and "Traceback" not in p.stderr, (p.returncode, p.stderr[-3000:])
+        code, name = json.loads(p.stdout)
+        assert code == errno.ENOSPC and name == str(run / "frames" / "frames-000001.h5"), p.stdout
+        assert _frame_files(run) == ["frames-000000.h5", "frames-000001.h5"]
+        assert (run / "frames" / "frames-000001.h5").read_bytes() == cut
+    finally:
+        subprocess.run(["umount", str(mnt)], check=False)
 
 
 def test_two_runs_started_into_one_folder(tmp_path):
