@@ -19,7 +19,7 @@ PACKAGE = Path(filament.__file__).resolve().parent
 LAYERS = [
     ("base", ["filament.version", "filament.errors", "filament.laws", "filament.grid",
               "filament.analytic", "filament.centreline_file", "filament.kernels.*",
-              "filament.regrid"]),
+              "filament.regrid", "filament.fastsum"]),
     ("scene", ["filament.bundled", "filament.scene", "filament.flows"]),
     ("writers", ["filament.output.*", "filament.runs", "filament.progress"]),
     ("models", ["filament.reduced.*", "filament.engine", "filament.multi", "filament.simulation"]),
