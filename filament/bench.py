@@ -24,6 +24,7 @@ BENCHMARKS = {
     "interactions": "threads acting on each other: the exchange of their flows and the coupled step",
     "stiff_start": "the first stiff steps (start-up drift) and the time order on curved threads at the hagfish stiffness",
     "tolerance": "rtol against the delivered error through depletion (tilted case C, rtol 1e-3 .. 1e-8) and over a long run (--long)",
+    "stokeslet": "the Stokeslet sum over 1e3..1e6 points, direct against FMM (fmm3dpy), and their crossover",
     "resolution": "the node count following the thread: mixing members with refinement on and off, the paper's cases",
 }
 
