@@ -358,6 +358,17 @@ class ThreadSet:
         self.status = "running"
 
     # ---- results --------------------------------------------------------------------
+    def coupling_note(self) -> str:
+        """The progress line's account of the coupling and the contacts so far."""
+        out = ""
+        c = self.clock
+        if self.interacting and c[KT.C_TRIES] > 0:
+            out += (f", {c[KT.C_SOLVES] / c[KT.C_TRIES]:.1f} solves/step, GMRES <= "
+                    f"{int(c[KT.C_KRYLOV_MAX])}")
+        if self.contact:
+            out += f", {int(c[KT.C_CONTACTS])} contacts"
+        return out
+
     def thread_summary(self, k: int) -> dict:
         fil = self.threads[k]
         sc = fil.scene
@@ -529,6 +540,7 @@ def _simulate(ts: ThreadSet, scene: Scene, run_dir, progress) -> dict:
         "thread_count": len(ts), "threads": per,
         "coupling_solves_per_step": (float(sc[KT.C_SOLVES]) / float(sc[KT.C_TRIES])
                                      if ts.interacting and sc[KT.C_TRIES] > 0 else None),
+        "gmres_iterations_max": int(sc[KT.C_KRYLOV_MAX]) if ts.interacting else None,
         **(ts._contact_summary(min(f.diag[KL.D_MINGAP_RUN] for f in ts.threads),
                                sc[KT.C_CONTACTS_MAX]) if ts.contact else {}),
     }
@@ -576,7 +588,7 @@ def _run_fixed(ts, scene, rows, running_rows, write_frame, checkpoint, depletion
         if progress.stopping or ckpt_steps and s % ckpt_steps == 0 or last:
             checkpoint()
         progress.update(ts.t, f"{int(ts.running.sum())}/{len(ts)} threads running, "
-                              f"N<={max(f.nodes for f in ts.threads)}")
+                              f"N<={max(f.nodes for f in ts.threads)}{ts.coupling_note()}")
     if not ts.running.any():
         return "depleted", "all skeins depleted"
     return "running", "reached run.t_end"
@@ -622,7 +634,7 @@ def _run_adaptive(ts, scene, views, rows, running_rows, write_frame, checkpoint,
             t_ckpt = next_after(ts.t, ckpt_dt)
             checkpoint()
         progress.update(min(ts.t, t_end), f"{int(ts.running.sum())}/{len(ts)} threads running "
-                                          f"dt={ts.clock[KT.C_DTPREV]:.2e} s")
+                                          f"dt={ts.clock[KT.C_DTPREV]:.2e} s{ts.coupling_note()}")
         if all_done:
             return "depleted", "all skeins depleted"
         if done:

@@ -44,7 +44,8 @@ def test_every_column_and_key_is_documented(tmp_path, extra):
 
 def test_every_column_and_key_of_several_threads_is_documented(tmp_path):
     text = SCENE.read_text().replace('model = "reduced"', 'model = "filament"')
-    text += '\n[[threads]]\nname = "a"\n[[threads]]\nname = "b"\nhead = { radius = 40e-6 }\n'
+    text += ('\n[[threads]]\nname = "a"\n[[threads]]\nname = "b"\nhead = { radius = 40e-6 }\n'
+             'thread = { head_at = [0.0, 5.0e-4] }\n')
     scene = tmp_path / "threads.toml"
     scene.write_text(text)
     out = tmp_path / "run"

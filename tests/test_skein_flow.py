@@ -227,8 +227,10 @@ def test_several_threads_build_the_effect_and_feel_each_other(tmp_path, effect):
 
     from filament.cli import main
 
+    # without contact: b's released thread reaches a's skein at t ~ 0.03 s (they are in
+    # line), which is not what this is about
     text = (PINNED_SKEIN.replace('model = "reduced"', 'model = "filament"')
-            + '\n[[threads]]\nname = "a"\n[[threads]]\nname = "b"\n'
+            + '\n[contact]\nenabled = false\n[[threads]]\nname = "a"\n[[threads]]\nname = "b"\n'
               'thread = { head_at = [5e-4, 0.0, 0.0] }\n')
     scene = tmp_path / "two.toml"
     scene.write_text(text)

@@ -160,8 +160,11 @@ def _start_ensemble(tmp_path: Path, out: Path, members: int = 40):
     cmd = [sys.executable, "-m", "filament.cli", "ensemble", str(ENSEMBLE), "--members", str(members),
            "--seed", "4", "--out", str(out), "--batch", "1", "--model", "filament", "--jobs", "2",
            "--quiet"]
+    # SIGINT as a terminal leaves it: a shell's background job (a CI runner's, say) starts
+    # its children with SIGINT ignored, and Python then never raises KeyboardInterrupt
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+                            text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     log = out / "members.jsonl"
     deadline = time.monotonic() + 180
     while time.monotonic() < deadline and proc.poll() is None:

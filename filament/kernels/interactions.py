@@ -30,19 +30,20 @@ neighbour's flow would pass through the sphere to the thread in its wake.  The s
 velocity takes the other threads' flow at its centre with no Faxen correction, and its
 force balance is otherwise the one without the effects.
 
-The other threads' flow is then coupled by a fixed-point iteration within the step
-(kernels/threads.py, ``solve_all``): the step is solved with the extrapolated sources, then
-again with the sources of that solution, until the flow they give changes by less than
-``COUPLING_TOL`` of its size (at most ``MAX_COUPLING_PASSES`` solves more; where the solves'
-own discrete choices make it dither instead, it stops there and accepts a change below
-``COUPLING_REFUSE``, and a step in which a skein runs out is accepted as it is).  Converged,
-the coupling is implicit.  Why not the extrapolation alone: two threads side by side
+The other threads' flow is then coupled within the step (kernels/threads.py,
+``solve_all``): the step is solved with the extrapolated sources, then again with the
+sources of that solution -- a few such fixed-point passes -- and, when they have not
+settled, by Newton-GMRES on the fixed point (kernels/coupling.py), until the flow they
+give changes by less than ``COUPLING_TOL`` of its size (a change below ``COUPLING_REFUSE``
+is accepted where the solves' own discrete choices hold it there, and a step in which a
+skein runs out is accepted as it is).  Converged, the coupling is implicit.  Why not the
+extrapolation alone: two threads side by side
 reduce each other's drag, a mode on which the explicit term has the eigenvalue ``-m``
 (``m ~ 2 ln(L/d) / |c|`` for two parallel threads of length L at distance d,
 ``c = ln(eps^2 e)``), and SBDF2's extrapolation of such a term is stable only for
 ``m < 1/3`` (the recursion ``e^(n+1) = -m (2 e^n - e^(n-1))``), which parallel threads
-pass once ``L/d`` exceeds a few tens; the iteration converges for ``m < 1``, down to
-threads almost touching.  A step whose coupling does not settle stops the run
+pass once ``L/d`` exceeds a few tens; the passes converge for ``m < 1`` but slowly near it
+(millimetre threads a few radii apart: m ~ 0.9), which GMRES does not mind.  A step whose coupling does not settle stops the run
 (BAD_INTERACTION).
 
 The run's first step has no history: its first solve has the threads' own effects only,
@@ -66,25 +67,13 @@ from .skein import backward_euler_step
 from .sphere_flow import sphere_radius_new, sphere_scratch
 
 #: the other threads' flow at a thread's points has settled when a solve changes it by
-#: less than this fraction of its largest value ...
+#: less than this fraction of its largest value (kernels/coupling.py);
 COUPLING_TOL = 1e-6
-#: ... within this many solves after the first;
-MAX_COUPLING_PASSES = 12
-#: (relaxing the passes was tried: halving the relaxation when a pass grows, and Aitken's
-#: dynamic relaxation; on the case-B pair 150 um apart both slowed the iteration or made
-#: it erratic where the solves' own discrete choices add noise, and the run stopped where
-#: the plain passes converge)
-#: the iteration stops early when passes shrink the change by less than this factor
-#: (the solves' discrete choices -- a second linearisation, a backward-Euler retry -- can
-#: make it dither at a level set by the step: measured 4e-3 of the flow, a 2-cycle
+#: a step whose coupling still changes by more than this is refused (below it, the
+#: solves' own discrete choices -- a second linearisation, a backward-Euler retry -- can
+#: hold the change at a level set by the step: measured 4e-3 of the flow, a 2-cycle
 #: between a step's backward-Euler retry and not, on two held skeins 100 um apart at
-#: dt = 1e-4 s, in a version whose spheres did not take the other threads' flow) ...
-COUPLING_STALL = 0.7
-#: (two passes running, after this many: the first passes of two long threads close to
-#: each other need not contract, measured 1.7e-2 then 2.2e-2 then converging at 0.43 a
-#: pass, case B pair 200 um apart at t = 0.298 s)
-COUPLING_SETTLE_PASSES = 4
-#: ... and a step whose coupling still changes by more than this is refused
+#: dt = 1e-4 s, in a version whose spheres did not take the other threads' flow)
 COUPLING_REFUSE = 1e-2
 
 
@@ -372,8 +361,8 @@ def exchange_flows(models, states, works, running, from_solution):
     """``works[k].ot_u`` (and its spheres' probes ``ot_probe_u``): the flow of every other
     running thread's sources at thread k's targets, for every running thread k (see the
     module docstring); the flow it replaces is kept in ``ot_prev`` / ``ot_probe_prev``.
-    Returns how much the new flow differs from the last: the
-    largest difference over the largest value, over all threads."""
+    Returns how much the new flow differs from the last and its size: the largest
+    difference and the largest value, over all threads."""
     n = len(models)
     for j in range(n):
         if running[j] != 0:
@@ -405,9 +394,7 @@ def exchange_flows(models, states, works, running, from_solution):
         c, m = _difference(probe_u, wk.ot_probe_prev.reshape((2 * PROBES, 3)))
         change = max(change, c)
         size = max(size, m)
-    if size == 0.0:
-        return 0.0
-    return change / size
+    return change, size
 
 
 @njit(cache=True, error_model="numpy")

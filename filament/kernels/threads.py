@@ -29,13 +29,14 @@ error control the controller's memory (next step, last error, rejections, extrem
 """
 import math
 
+import numpy as np
 from numba import njit
 from numba.typed import List
 
+from .coupling import coupling_size, newton_krylov, pack_flows, solve_each
 from .contact import MAX_CONTACT_PASSES, MAX_GAIN, clear_contact_velocities, contact_pass
 from .control import LIMIT_POSITIONS, error_norm, landing_step, pi_step_factor, rejected_step_factor
-from .interactions import (COUPLING_REFUSE, COUPLING_SETTLE_PASSES, COUPLING_STALL, COUPLING_TOL,
-                           MAX_COUPLING_PASSES, exchange_flows, record_spheres,
+from .interactions import (COUPLING_REFUSE, COUPLING_TOL, exchange_flows, record_spheres,
                            shift_sphere_records)
 from .layout import (BAD_CONTACT, BAD_INTERACTION, D_BADQTY, D_BADVAL, D_CONTACTS, D_CONTACTS_MAX,
                      D_MINGAP, D_MINGAP_RUN, E_HNEW, END_SKEIN, END_SKEIN_PINNED,
@@ -50,10 +51,20 @@ from .step import (SUBSTEPS, commit_step, nears_depletion, regrid_wanted, skein_
 # C_TRIES, C_SOLVES: the steps tried with the threads' flows exchanged so far, sub-steps
 # and rejected steps included, and the solves they took, the coupling's passes included;
 # C_CONTACTS, C_CONTACTS_MAX: the pairs in contact after the last accepted step, and the
-# most at once so far)
+# most at once so far; C_KRYLOV, C_KRYLOV_MAX: the GMRES iterations of the coupling so
+# far, and the most in one tried step)
 (C_T, C_STEPS, C_DTNEXT, C_ERRPREV, C_REJECTED, C_DTLO, C_DTHI, C_LIMIT, C_DTPREV, C_SUB,
- C_TRIES, C_SOLVES, C_CONTACTS, C_CONTACTS_MAX) = range(14)
-N_CLOCK = 14
+ C_TRIES, C_SOLVES, C_CONTACTS, C_CONTACTS_MAX, C_KRYLOV, C_KRYLOV_MAX) = range(16)
+N_CLOCK = 16
+
+#: the other threads' flow is measured against its own size, or against this fraction of
+#: the threads' own speeds where it is weaker (threads aligned with a shear see a flow of
+#: round-off size, whose relative change says nothing): the coupling has settled when its
+#: change is below COUPLING_TOL of the larger
+WEAK_FLOW = 1e-3
+#: fixed-point passes of the coupling (kernels/interactions.py) before Newton-GMRES takes
+#: over: threads far apart settle within them
+FIXED_POINT_PASSES = 3
 
 
 @njit(cache=True, error_model="numpy")
@@ -246,19 +257,6 @@ def _step_ratio_limit(models, states, works, running):
 
 
 @njit(cache=True, error_model="numpy")
-def _solve_each(models, states, works, running, status):
-    for k in range(len(models)):
-        status[k] = ST_OK
-        if running[k] == 0:
-            continue
-        s = solve_step(models[k], states[k], works[k])
-        status[k] = s
-        if s != ST_OK and s != ST_DEPLETED:
-            return k
-    return -1
-
-
-@njit(cache=True, error_model="numpy")
 def _any_depleted(status):
     for k in range(status.shape[0]):
         if status[k] == ST_DEPLETED:
@@ -308,7 +306,7 @@ def _solve_contacts(models, states, works, running, status, interacting, clock):
             break
         if interacting:
             exchange_flows(models, states, works, running, True)
-        failed = _solve_each(models, states, works, running, status)
+        failed = solve_each(models, states, works, running, status)
         clock[C_SOLVES] += 1.0
         if failed >= 0:
             return failed
@@ -328,38 +326,65 @@ def _solve_contacts(models, states, works, running, status, interacting, clock):
 
 
 @njit(cache=True, error_model="numpy")
+def _largest_speed(models, states, works, running):
+    """The fastest node of the threads' solved step (its displacement over dt), m/s."""
+    v = 0.0
+    for k in range(len(states)):
+        if running[k] == 0:
+            continue
+        X = states[k].X
+        Xn = works[k].Xnew
+        for i in range(X.shape[0]):
+            d2 = 0.0
+            for a in range(X.shape[1]):
+                d2 += (Xn[i, a] - X[i, a]) ** 2
+            v = max(v, math.sqrt(d2) / models[k].par[P_DT])
+    return v
+
+
+@njit(cache=True, error_model="numpy")
 def _solve_coupled_flows(models, states, works, running, status, interacting, clock):
-    """The step of every running thread with the other threads' flows (the fixed-point
-    iteration of :func:`solve_all`)."""
+    """The step of every running thread with the other threads' flows: fixed-point passes
+    while they contract fast, then Newton-GMRES (kernels/coupling.py) from where they
+    are."""
     if interacting:
         exchange_flows(models, states, works, running, False)
-    failed = _solve_each(models, states, works, running, status)
+    failed = solve_each(models, states, works, running, status)
     if failed >= 0 or not interacting:
         return failed
     clock[C_TRIES] += 1.0
     clock[C_SOLVES] += 1.0
-    best = math.inf
-    stalled = 0
     change = 0.0
     event = _any_depleted(status)
-    for p in range(MAX_COUPLING_PASSES + 1):
-        change = exchange_flows(models, states, works, running, True)
+    floor = WEAK_FLOW * _largest_speed(models, states, works, running)
+    for p in range(FIXED_POINT_PASSES):
+        change, size = exchange_flows(models, states, works, running, True)
+        change = change / max(size, floor) if change > 0.0 else 0.0
         if change <= COUPLING_TOL:
             return -1
-        # no longer contracting, two passes running after the first few (the first passes
-        # need not contract monotonically): the solves' own discrete choices dither
-        stalled = stalled + 1 if change > COUPLING_STALL * best else 0
-        best = min(best, change)
-        if stalled >= 2 and p >= COUPLING_SETTLE_PASSES:
+        if p == FIXED_POINT_PASSES - 1:
             break
-        failed = _solve_each(models, states, works, running, status)
+        failed = solve_each(models, states, works, running, status)
         clock[C_SOLVES] += 1.0
         if failed >= 0:
             return failed
         event = event or _any_depleted(status)
+    # the passes do not contract fast enough: the coupling's fixed point by Newton-GMRES
+    u = np.empty(coupling_size(works, running))
+    pack_flows(works, running, u)
+    counts = np.zeros(2)
+    failed, change = newton_krylov(models, states, works, running, status, u, COUPLING_TOL,
+                                   floor, counts)
+    clock[C_SOLVES] += counts[1]
+    clock[C_KRYLOV] += counts[0]
+    clock[C_KRYLOV_MAX] = max(clock[C_KRYLOV_MAX], counts[0])
+    if failed >= 0:
+        return failed
+    event = event or _any_depleted(status)
     if change <= COUPLING_REFUSE or event:
-        # a step in which a skein runs out in some pass: the depletion switches the end
-        # condition, so the passes need not agree on it (the step is backward Euler)
+        # within what the solves' own discrete choices allow (kernels/interactions.py), or
+        # a step in which a skein runs out in some solve: the depletion switches the end
+        # condition, so the solves need not agree on it (the step is backward Euler)
         return -1
     for k in range(len(models)):
         if running[k] != 0:
