@@ -25,6 +25,7 @@ BENCHMARKS = {
     "stiff_start": "the first stiff steps (start-up drift) and the time order on curved threads at the hagfish stiffness",
     "tolerance": "rtol against the delivered error through depletion (tilted case C, rtol 1e-3 .. 1e-8) and over a long run (--long)",
     "stokeslet": "the Stokeslet sum over 1e3..1e6 points, direct against FMM (fmm3dpy), and their crossover",
+    "contact": "threads up close: GMRES iterations of close threads' coupling, the squeezed pair's gap, the 100-skein network's wall time",
     "resolution": "the node count following the thread: mixing members with refinement on and off, the paper's cases",
 }
 

@@ -297,3 +297,23 @@ def test_threads_that_start_inside_each_other_are_refused(tmp_path, capsys):
     assert main(["run", str(path), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "threads[1]" in err[0]
+
+
+def test_the_bundled_network_runs_with_its_contacts_and_renders(tmp_path):
+    """scenarios/network/stagnation_100.toml (100 skeins at a corner of the cellular
+    flow), its first 20 ms: the compressing axis brings skeins and threads into contact
+    from t ~ 8 ms; no pair overlaps beyond the tolerance of its contact distance (the
+    skeins' 60 um); the render draws it."""
+    from pathlib import Path
+
+    scene = Path(__file__).resolve().parents[1] / "scenarios" / "network" / "stagnation_100.toml"
+    out = tmp_path / "net"
+    assert main(["run", str(scene), "--out", str(out), "--quiet", "--set", "run.t_end=0.02",
+                 "--set", "output.every=0.01"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["thread_count"] == 100 and summary["status"] == "completed"
+    assert summary["contacts_max"] >= 10
+    assert summary["min_gap"] >= -TOL * 60e-6
+    assert main(["render", str(out), "--times", "0.02", "--out", str(tmp_path / "png"),
+                 "--quiet"]) == 0
+    assert len(list((tmp_path / "png").glob("*.png"))) == 1

@@ -36,7 +36,7 @@ RUNS = 30
 SEED = 20261224
 #: how the variants split (docs/output.md quotes these): a change to the checks, to the
 #: bundled scenes or to the generator moves them, and the doc with them
-REFUSED, ACCEPTED = 210, 112
+REFUSED, ACCEPTED = 220, 116
 
 
 def _leaves(node, path=()):

@@ -56,6 +56,9 @@ def threads_scene(path: str, members: int, name: str, every: float | None, descr
                   count=1, flags=re.M)
     if every is not None:
         text = re.sub(r"^every = .*$", f"every = {every!r}", text, count=1, flags=re.M)
+    # the members are independent runs shown together: without contact, each thread is
+    # its member exactly (with it, threads that meet would push each other)
+    text += "[contact]\nenabled = false\n"
     width = len(str(max(keep)))
     for i, settings in draws:
         per_table: dict[str, list[str]] = {}

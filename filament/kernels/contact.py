@@ -10,7 +10,8 @@ sees every touch.
 
 The contact force is solved with the step, implicitly (:func:`contact_pass`, called by
 :func:`filament.kernels.threads.solve_all`).  Every step starts without contact forces;
-after the step's solve, each pair of segments closer than ``D (1 + tol/2)`` gets a push
+after the step's solve, each pair of segments closer than ``D (1 + tol/2)`` (or than it
+was at the step's start, if that was closer, but never within ``D (1 - 3 tol/4)``) gets a push
 along the line of its closest points, an added velocity ``u_c`` of the segment's two nodes
 (the contact point's share, split between the nodes in proportion to where it lies on the
 segment) that would move the two contact points apart by the missing distance, half each
@@ -26,28 +27,29 @@ fluid), so the thread's inextensibility, bending and ends act on it as on any fl
 push is the velocity a contact force density ``f_c = eta_perp u_c`` would give against
 the local perpendicular drag.  Between two threads the pushes are equal and opposite, so
 the pair's contact forces sum to zero and act along the line of centres (no net force and
-no net torque: what a steric force conserves in Stokes flow).  A sphere is an obstacle
-that does not move by contact: its reaction is not applied.
+no net torque: what a steric force conserves in Stokes flow).  So it is between a thread
+and a free sphere; a held sphere is an obstacle whose reaction goes to its holder.
 
 Within one thread, points closer along the thread than ``1.1 pi r`` are never in
 contact: two points ``pi r`` apart along a centreline folded back at radius r already
 face each other at 2 r, so nearer points are the same stretch of thread.  A thread's own spheres do not touch the
-segments within ``2 (R + r)`` of their end (the thread leaves the sphere there).
-Spheres do not touch each other.
+segments within ``2 (R + r)`` of their end (the thread leaves the sphere there).  Two
+spheres touch at ``R_a + R_b``; a free sphere gives way through its end node, a held one
+does not.
 """
 import math
 
 import numpy as np
 from numba import njit
 
-from .layout import (D_CONTACTS, D_MINGAP, E_C0, E_KIND, END_FREE, P_CONTACT_TOL, P_R,
-                     P_SKEIN_FLOW)
+from .layout import (D_CONTACTS, D_MINGAP, E_C0, E_KIND, END_BEAD, END_FREE, END_SKEIN,
+                     P_CONTACT_TOL, P_R, P_SKEIN_FLOW)
 from .sphere_flow import end_offset, past_radius, sphere_radius_new
 
 #: contact passes (solves) a step may take before it is refused
 MAX_CONTACT_PASSES = 40
 #: the largest factor the pushes of a pass are scaled up by
-MAX_GAIN = 64.0
+MAX_GAIN = 16.0
 #: points of one thread closer than this times pi r along it do not touch
 SELF_EXCLUSION = 1.1
 #: pairs closer than D (1 + CONTACT_RANGE tol) count as contacts (records)
@@ -73,7 +75,7 @@ def add_contact_velocity(model, st, wk):
     probed = model.par[P_SKEIN_FLOW] > 0.0
     for e in range(2):
         kind = int(wk.ends[E_KIND + e])
-        if kind == END_FREE or ((kind == 2 or kind == 3) and not probed):
+        if kind == END_FREE or ((kind == END_BEAD or kind == END_SKEIN) and not probed):
             i = 0 if e == 0 else N - 1
             for a in range(3):
                 wk.u3[i, a] += u[i, a]
@@ -179,6 +181,54 @@ def _previous_points(states, first):
 
 
 @njit(cache=True, error_model="numpy")
+def _previous_centres(models, states, first, Q, sph_r):
+    """The spheres' centres at the start of the step (with this step's radii)."""
+    n = len(states)
+    out = np.zeros((n, 2, 3))
+    off = np.zeros(3)
+    for k in range(n):
+        X = states[k].X
+        N = X.shape[0]
+        for e in range(2):
+            R = sph_r[k, e]
+            if R <= 0.0:
+                continue
+            if models[k].par[P_SKEIN_FLOW] > 0.0:
+                end_offset(X, e, R, off)
+            else:
+                off[:] = 0.0
+            i = first[k] if e == 0 else first[k] + N - 1
+            for a in range(3):
+                out[k, e, a] = Q[i, a] + off[a]
+    return out
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _goal(D, tol, before):
+    """How far apart a pair's pushes aim to put it: half the tolerance beyond touching,
+    but no further than it was at the step's start when that was closer (an overlap
+    within the tolerance stays; undoing it in one step would take a push of any size
+    at a short enough step), and never within the tolerance."""
+    return max(min((1.0 + 0.5 * tol) * D, before), (1.0 - 0.75 * tol) * D)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _distance_at(Q, g, s, R, h, t):
+    d2 = 0.0
+    for a in range(3):
+        d2 += ((Q[g, a] + s * (Q[g + 1, a] - Q[g, a])) - (R[h, a] + t * (R[h + 1, a] - R[h, a]))) ** 2
+    return math.sqrt(d2)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _distance_to(Q, g, s, c):
+    d2 = 0.0
+    for a in range(3):
+        d2 += (Q[g, a] + s * (Q[g + 1, a] - Q[g, a]) - c[a]) ** 2
+    return math.sqrt(d2)
+
+
+@njit(cache=True, error_model="numpy")
 def _cell_keys(P, owner, first, cell, lo, dims):
     """The cell of every segment's midpoint (segments are numbered by their first node;
     a thread's last node starts none: key -1)."""
@@ -251,12 +301,12 @@ def contact_pass(models, states, works, running, gain):
     inc = np.zeros((M, 3))
     cnt = np.zeros(M)
     Q = _previous_points(states, first)
+    sph_q = _previous_centres(models, states, first, Q, sph_r)
     worst = -math.inf
     worst_k = -1
     nrm = np.zeros(3)
     p = np.zeros(3)
     q = np.zeros(3)
-    aim = 1.0 + 0.5 * tol
     for g in range(M - 1):
         if keys[g] < 0:
             continue
@@ -296,20 +346,22 @@ def contact_pass(models, states, works, running, gain):
                         if over > worst:
                             worst = over
                             worst_k = kg
-                        if dist >= aim * D:
+                        goal = _goal(D, tol, _distance_at(Q, g, s, Q, h, t))
+                        if dist >= goal:
                             continue
                         _pair_normal(P, Q, g, h, s, t, nrm, dist)
                         share_g = 0.5 if running[kh] != 0 else 1.0
                         share_h = 0.5 if running[kg] != 0 else 1.0
                         if running[kg] != 0:
                             c0 = works[kg].ends[E_C0]
-                            _push(inc, cnt, g, s, nrm, share_g * (aim * D - dist) * c0)
+                            _push(inc, cnt, g, s, nrm, share_g * (goal - dist) * c0)
                         if running[kh] != 0:
                             c0 = works[kh].ends[E_C0]
                             for a in range(3):
                                 nrm[a] = -nrm[a]
-                            _push(inc, cnt, h, t, nrm, share_h * (aim * D - dist) * c0)
-    # spheres against segments (a sphere does not give way)
+                            _push(inc, cnt, h, t, nrm, share_h * (goal - dist) * c0)
+    # spheres against segments (a held sphere does not give way, a free one through its
+    # end node)
     for k in range(n):
         for e in range(2):
             R = sph_r[k, e]
@@ -346,14 +398,69 @@ def contact_pass(models, states, works, running, gain):
                 if over > worst:
                     worst = over
                     worst_k = kg
-                if dist >= aim * D or running[kg] == 0:
+                goal = _goal(D, tol, _distance_to(Q, g, s, sph_q[k, e]))
+                if dist >= goal or running[kg] == 0:
                     continue
                 if dist > 1e-12 * D:
                     for a in range(3):
                         nrm[a] /= dist
                 else:
                     _unit_from_previous(Q, g, s, c, nrm)
-                _push(inc, cnt, g, s, nrm, (aim * D - dist) * works[kg].ends[E_C0])
+                gives = _sphere_gives_way(models[k], states[k], running[k], e)
+                share = 0.5 if gives else 1.0
+                _push(inc, cnt, g, s, nrm, share * (goal - dist) * works[kg].ends[E_C0])
+                if gives:
+                    for a in range(3):
+                        nrm[a] = -nrm[a]
+                    _push_end(inc, cnt, first, k, e, nrm, share * (goal - dist) * works[k].ends[E_C0])
+    # spheres against spheres (a held one does not give way)
+    for k in range(n):
+        for e in range(2):
+            R = sph_r[k, e]
+            if R <= 0.0:
+                continue
+            for k2 in range(k, n):
+                for e2 in range(2):
+                    if (k2 == k and e2 <= e) or sph_r[k2, e2] <= 0.0:
+                        continue
+                    D = R + sph_r[k2, e2]
+                    dist2 = 0.0
+                    for a in range(3):
+                        nrm[a] = sph_c[k, e, a] - sph_c[k2, e2, a]
+                        dist2 += nrm[a] * nrm[a]
+                    if dist2 >= (D * (1.0 + CONTACT_RANGE * tol)) ** 2:
+                        continue
+                    dist = math.sqrt(dist2)
+                    _record(states, k, k2, dist - D)
+                    over = (D - dist) / D
+                    if over > worst:
+                        worst = over
+                        worst_k = k
+                    back = 0.0
+                    for a in range(3):
+                        back += (sph_q[k, e, a] - sph_q[k2, e2, a]) ** 2
+                    goal = _goal(D, tol, math.sqrt(back))
+                    if dist >= goal:
+                        continue
+                    if dist > 1e-12 * D:
+                        for a in range(3):
+                            nrm[a] /= dist
+                    else:
+                        nrm[:] = 0.0
+                        nrm[0] = 1.0
+                    moves = _sphere_gives_way(models[k], states[k], running[k], e)
+                    moves2 = _sphere_gives_way(models[k2], states[k2], running[k2], e2)
+                    if not (moves or moves2):
+                        continue
+                    share = 0.5 if (moves and moves2) else 1.0
+                    if moves:
+                        _push_end(inc, cnt, first, k, e, nrm,
+                                  share * (goal - dist) * works[k].ends[E_C0])
+                    if moves2:
+                        for a in range(3):
+                            nrm[a] = -nrm[a]
+                        _push_end(inc, cnt, first, k2, e2, nrm,
+                                  share * (goal - dist) * works[k2].ends[E_C0])
     for k in range(n):
         if running[k] == 0:
             continue
@@ -365,6 +472,22 @@ def contact_pass(models, states, works, running, gain):
                 for a in range(3):
                     u[i, a] += gain * inc[o + i, a] / c
     return worst, worst_k
+
+
+@njit(cache=True, error_model="numpy")
+def _sphere_gives_way(model, st, running, e):
+    """A free sphere of a running thread moves by contact; a held one does not."""
+    code = st.code[e]
+    return running != 0 and (code == END_SKEIN or code == END_BEAD)
+
+
+@njit(cache=True, error_model="numpy")
+def _push_end(inc, cnt, first, k, e, normal, amount):
+    """The end node of thread k at end e takes a push ``amount`` along ``normal``."""
+    i = first[k] if e == 0 else first[k + 1] - 1
+    for a in range(3):
+        inc[i, a] += amount * normal[a]
+    cnt[i] += 1.0
 
 
 @njit(cache=True, error_model="numpy")

@@ -299,7 +299,9 @@ def _solve_contacts(models, states, works, running, status, interacting, clock):
         over, worst = contact_pass(models, states, works, running, gain)
         if over <= models[0].par[P_CONTACT_TOL]:
             return -1
-        if over > 0.5 * last:
+        if over > last:
+            gain = max(0.5 * gain, 1.0)        # overdone: the pushes fight each other
+        elif over > 0.5 * last:
             gain = min(2.0 * gain, MAX_GAIN)   # the threads give way less than the pushes ask
         last = over
         if p == MAX_CONTACT_PASSES:

@@ -93,7 +93,11 @@ def _t_log(case: ReducedCase, L_a: float, L_b: float) -> float:
     """int_{L_a}^{L_b} dL / V in y = log L (requires V > 0 on the open interval)."""
     if L_b <= L_a:
         return 0.0
-    f = lambda y: math.exp(y) / float(case.peel_velocity(math.exp(y)))  # noqa: E731
+    if min(float(case.peel_velocity(L_a)), float(case.peel_velocity(L_b))) <= 0.0:
+        # the peel speed underflows to zero (a peel exponent m of 1e-300: V ~ x^(1/m)):
+        # the thread does not get there in any finite time
+        return math.inf
+    f = lambda y: math.exp(y) / max(float(case.peel_velocity(math.exp(y))), 1e-300)  # noqa: E731
     val, _ = quad(f, math.log(L_a), math.log(L_b), **_QUAD)
     return val
 
