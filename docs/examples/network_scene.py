@@ -39,7 +39,7 @@ t_end = 0.1
 stop = "t_end"
 [numerics]
 nodes = 16
-dt = 1.0e-4
+dt = 5.0e-5
 [output]
 dir = "out/network/stagnation_100"
 every = 2.0e-3

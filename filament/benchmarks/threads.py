@@ -25,11 +25,14 @@ COUNTS = (1, 10, 100, 1000)
 
 
 def thread_scene(nodes: int, count: int, dt: float = 1e-5):
-    """``count`` copies of the benchmark thread, 1 um apart along the stretching axis."""
+    """``count`` copies of the benchmark thread, 1 um apart along the stretching axis,
+    without contact."""
     one = resolved_dict(bench_scene(nodes, bending=True, skein=True, dims=2, dt=dt))
     base = {k: v for k, v in one.items() if k not in ("thread", "tail", "head")}
     head_at = one["thread"]["head_at"]
     base.update(thread=one["thread"], tail=one["tail"], head=one["head"])
+    # copies nearly on top of each other: the step's cost, not their contact
+    base["contact"] = {"enabled": False}
     base["threads"] = [{"name": f"t{k:04d}",
                         "thread": {"head_at": [head_at[0] + 1e-6 * k, head_at[1], 0.0]}}
                        for k in range(count)]

@@ -11,7 +11,7 @@ sees every touch.
 The contact force is solved with the step, implicitly (:func:`contact_pass`, called by
 :func:`filament.kernels.threads.solve_all`).  Every step starts without contact forces;
 after the step's solve, each pair of segments closer than ``D (1 + tol/2)`` (or than it
-was at the step's start, if that was closer, but never within ``D (1 - 3 tol/4)``) gets a push
+was at the step's start, if that was closer, but never within ``D (1 - 0.99 tol)``) gets a push
 along the line of its closest points, an added velocity ``u_c`` of the segment's two nodes
 (the contact point's share, split between the nodes in proportion to where it lies on the
 segment) that would move the two contact points apart by the missing distance, half each
@@ -208,8 +208,9 @@ def _goal(D, tol, before):
     """How far apart a pair's pushes aim to put it: half the tolerance beyond touching,
     but no further than it was at the step's start when that was closer (an overlap
     within the tolerance stays; undoing it in one step would take a push of any size
-    at a short enough step), and never within the tolerance."""
-    return max(min((1.0 + 0.5 * tol) * D, before), (1.0 - 0.75 * tol) * D)
+    at a short enough step, which error control could not resolve), and never within
+    0.99 of the tolerance."""
+    return max(min((1.0 + 0.5 * tol) * D, before), (1.0 - 0.99 * tol) * D)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
