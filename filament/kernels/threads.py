@@ -45,7 +45,7 @@ from .layout import (BAD_CONTACT, BAD_INTERACTION, D_BADQTY, D_BADVAL, D_CONTACT
                      SPH_LATEST, ST_BLOWUP, ST_DEPLETED, ST_OK, ST_REGRID)
 from .nonlocal_flow import step_ratio_limit
 from .step import (SUBSTEPS, commit_step, nears_depletion, regrid_wanted, skein_left_to_deplete,
-                   solve_step, whole_step)
+                   whole_step)
 
 # slots of the shared clock (C_SUB: 1 while the interacting threads sub-step together;
 # C_TRIES, C_SOLVES: the steps tried with the threads' flows exchanged so far, sub-steps
